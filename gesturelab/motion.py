@@ -147,7 +147,9 @@ class Skeleton:
             pos[..., 0, :] = pos[..., 0, :] + np.asarray(root_translation_m, dtype=np.float64)
         for j in range(1, self.n_joints):
             p = self.parents[j]
-            pos[..., j, :] = pos[..., p, :] + quat.rotate_vectors(glob[..., p, :], self.offsets_m[j])
+            pos[..., j, :] = pos[..., p, :] + quat.rotate_vectors(
+                glob[..., p, :], self.offsets_m[j]
+            )
         return pos
 
 
@@ -381,5 +383,6 @@ class PrototypeSet:
         if not np.all(np.isfinite(p)):
             raise ValueError(f"parameters must be finite, got {p.tolist()}")
         if np.any((p < 0.0) | (p > 1.0)):
-            raise ValueError(f"parameters must lie in [0, 1], got {dict(zip(self.axes, p.tolist()))}")
+            named = dict(zip(self.axes, p.tolist(), strict=True))
+            raise ValueError(f"parameters must lie in [0, 1], got {named}")
         return p

@@ -169,7 +169,9 @@ class Synthesizer:
                     rot[i0[:, v]],
                     quat.quat_from_rotvec(a[:, v, None, None] * step[i0[:, v]]),
                 )
-                for v, (rot, step) in enumerate(zip(self._rotations, self._step_rotvec, strict=True))
+                for v, (rot, step) in enumerate(
+                    zip(self._rotations, self._step_rotvec, strict=True)
+                )
             ]
         )
         grid = samples.reshape((2,) * len(p) + samples.shape[1:])
