@@ -1,0 +1,11 @@
+"""Jupyter widgets for gesturelab: the only package that imports widget libraries.
+
+`PenPad` (write letters, browser-clock timing and pen pressure),
+`FeaturesPanel` (features, calibration ranges, parameters, weights),
+`CalibrationWizard` and `Workbench`, which wires them to the pipeline, the
+avatar and the trajectory plots.
+"""
+
+from .pad import PenPad, PointerCapture
+
+__all__ = ["PenPad", "PointerCapture"]

@@ -1,0 +1,272 @@
+"""Drive a live JupyterLab with Debian's chromium: shared by the browser tests and
+``benchmarks/bench_latency.py``.
+
+Nothing here downloads a browser: Playwright launches ``/usr/bin/chromium``
+(installed by ``./dev test`` through apt) with flags that render WebGL in
+software, as root, without a GPU.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_FLAGS = (
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--use-gl=angle",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
+)
+PROJECT_ROOT = Path(__file__).resolve().parents[2]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class Lab:
+    """A JupyterLab server started for one test session."""
+
+    process: subprocess.Popen
+    port: int
+    token: str
+    root_dir: Path
+    runtime_dir: Path
+    log_path: Path
+
+    @property
+    def base_url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def url(self, path: str) -> str:
+        sep = "&" if "?" in path else "?"
+        return f"{self.base_url}/{path.lstrip('/')}{sep}token={self.token}"
+
+    def api(self, path: str) -> Any:
+        req = urllib.request.Request(
+            f"{self.base_url}/api/{path.lstrip('/')}",
+            headers={"Authorization": f"token {self.token}"},
+        )
+        with urllib.request.urlopen(req, timeout=10) as resp:
+            return json.loads(resp.read().decode("utf-8"))
+
+    def log(self) -> str:
+        return self.log_path.read_text(encoding="utf-8", errors="replace")
+
+
+@contextmanager
+def running_lab(
+    workdir: Path, *, notebooks: Sequence[Path] = (), timeout_s: float = 60.0
+) -> Iterator[Lab]:
+    """Start ``jupyter lab`` on 127.0.0.1, serving copies of `notebooks` in `workdir`."""
+    root = workdir / "lab"
+    runtime = workdir / "runtime"
+    root.mkdir(parents=True, exist_ok=True)
+    runtime.mkdir(parents=True, exist_ok=True)
+    for nb in notebooks:
+        shutil.copy(nb, root / nb.name)
+    port = free_port()
+    token = secrets.token_hex(16)
+    jupyter = Path(sys.executable).with_name("jupyter")
+    cmd = [
+        str(jupyter),
+        "lab",
+        "--ip=127.0.0.1",
+        f"--port={port}",
+        "--no-browser",
+        f"--IdentityProvider.token={token}",
+        f"--ServerApp.root_dir={root}",
+        "--LabApp.expose_app_in_browser=True",
+        # No workspace or news popups getting in front of the notebook.
+        "--LabApp.news_url=None",
+        "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate",
+    ]
+    if os.geteuid() == 0:
+        cmd.append("--allow-root")
+    env = dict(os.environ)
+    env["JUPYTER_RUNTIME_DIR"] = str(runtime)
+    env["JUPYTERLAB_WORKSPACES_DIR"] = str(workdir / "workspaces")
+    env.setdefault("PYDEVD_DISABLE_FILE_VALIDATION", "1")
+    log_path = workdir / "jupyterlab.log"
+    with open(log_path, "wb") as log:
+        proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=root)
+    lab = Lab(proc, port, token, root, runtime, log_path)
+    try:
+        deadline = time.monotonic() + timeout_s
+        while True:
+            if proc.poll() is not None:
+                raise RuntimeError(f"jupyter lab exited with {proc.returncode}:\n{lab.log()}")
+            try:
+                lab.api("status")
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise RuntimeError(
+                        f"jupyter lab did not answer within {timeout_s} s:\n{lab.log()}"
+                    ) from None
+                time.sleep(0.25)
+        yield lab
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=5)
+
+
+def launch_chromium(playwright: Any, user_data_dir: Path) -> Any:
+    """A headless chromium browser context on a fresh profile."""
+    if not CHROMIUM.exists():
+        raise RuntimeError(f"{CHROMIUM} is missing; `./dev test` installs it with apt")
+    return playwright.chromium.launch_persistent_context(
+        str(user_data_dir),
+        executable_path=str(CHROMIUM),
+        headless=True,
+        args=list(CHROMIUM_FLAGS),
+        viewport={"width": 1600, "height": 1100},
+    )
+
+
+def open_notebook(page: Any, lab: Lab, name: str, *, timeout_s: float = 60.0) -> None:
+    """Open notebook `name` and wait until its kernel is idle."""
+    page.goto(lab.url(f"lab/tree/{name}"))
+    page.wait_for_function(
+        "() => window.jupyterapp && window.jupyterapp.shell.currentWidget"
+        " && window.jupyterapp.shell.currentWidget.sessionContext"
+        " && window.jupyterapp.shell.currentWidget.sessionContext.session"
+        " && window.jupyterapp.shell.currentWidget.sessionContext.session.kernel"
+        " && window.jupyterapp.shell.currentWidget.sessionContext.session.kernel.status"
+        " === 'idle'",
+        timeout=timeout_s * 1000,
+    )
+
+
+def run_all_cells(page: Any) -> None:
+    page.evaluate("() => window.jupyterapp.commands.execute('notebook:run-all-cells')")
+
+
+def wait_kernel_idle(page: Any, *, timeout_s: float = 60.0) -> None:
+    """Wait for the page's kernel to go idle (after it was busy)."""
+    page.wait_for_function(
+        "() => window.jupyterapp.shell.currentWidget.sessionContext.session.kernel.status"
+        " === 'idle'",
+        timeout=timeout_s * 1000,
+    )
+
+
+class KernelProbe:
+    """A second client on the page's kernel, to ask what Python received."""
+
+    def __init__(self, lab: Lab, notebook_name: str) -> None:
+        from jupyter_client import BlockingKernelClient
+
+        sessions = [s for s in lab.api("sessions") if s["path"].endswith(notebook_name)]
+        if len(sessions) != 1:
+            raise RuntimeError(f"expected one session for {notebook_name}, got {sessions}")
+        kernel_id = sessions[0]["kernel"]["id"]
+        conn = lab.runtime_dir / f"kernel-{kernel_id}.json"
+        if not conn.exists():
+            raise RuntimeError(
+                f"no connection file {conn}; runtime dir has {list(lab.runtime_dir.iterdir())}"
+            )
+        self.client = BlockingKernelClient()
+        self.client.load_connection_file(str(conn))
+        self.client.start_channels()
+        self.client.wait_for_ready(timeout=30)
+
+    def eval_json(self, expr: str, *, timeout_s: float = 30.0) -> Any:
+        """Evaluate `expr` in the kernel and return ``json.loads(json.dumps(value))``."""
+        out: list[str] = []
+        errors: list[str] = []
+
+        def hook(msg: dict) -> None:
+            kind = msg["header"]["msg_type"]
+            if kind == "stream" and msg["content"]["name"] == "stdout":
+                out.append(msg["content"]["text"])
+            elif kind == "error":
+                errors.append("\n".join(msg["content"]["traceback"]))
+
+        code = f"import json as __j\nprint('@@' + __j.dumps({expr}) + '@@')"
+        self.client.execute_interactive(
+            code, silent=False, store_history=False, output_hook=hook, timeout=timeout_s
+        )
+        if errors:
+            raise RuntimeError(f"kernel raised while evaluating {expr!r}:\n{errors[0]}")
+        text = "".join(out)
+        start, end = text.find("@@"), text.rfind("@@")
+        if start < 0 or end <= start:
+            raise RuntimeError(f"no value printed for {expr!r}; stdout was {text!r}")
+        return json.loads(text[start + 2 : end])
+
+    def close(self) -> None:
+        self.client.stop_channels()
+
+
+def draw_with_mouse(page: Any, points_css: Sequence[tuple[float, float]]) -> None:
+    """Press, move through `points_css` (page CSS pixels) and release the mouse."""
+    x0, y0 = points_css[0]
+    page.mouse.move(x0, y0)
+    page.mouse.down()
+    for x, y in points_css[1:]:
+        page.mouse.move(x, y)
+    page.mouse.up()
+
+
+def draw_with_pen(
+    cdp: Any,
+    points_css: Sequence[tuple[float, float]],
+    *,
+    pressures: Sequence[float],
+    tilt_deg: tuple[float, float] = (20.0, -10.0),
+) -> None:
+    """The same through the DevTools protocol, as a pen with pressure and tilt."""
+    tx, ty = tilt_deg
+
+    def send(kind: str, x: float, y: float, force: float, buttons: int) -> None:
+        cdp.send(
+            "Input.dispatchMouseEvent",
+            {
+                "type": kind,
+                "x": x,
+                "y": y,
+                "button": "left",
+                "buttons": buttons,
+                "clickCount": 1,
+                "pointerType": "pen",
+                "force": force,
+                "tiltX": tx,
+                "tiltY": ty,
+            },
+        )
+
+    (x0, y0), p0 = points_css[0], pressures[0]
+    send("mouseMoved", x0, y0, 0.0, 0)
+    send("mousePressed", x0, y0, p0, 1)
+    for (x, y), p in zip(points_css[1:], pressures[1:], strict=True):
+        send("mouseMoved", x, y, p, 1)
+    x1, y1 = points_css[-1]
+    send("mouseReleased", x1, y1, 0.0, 0)
