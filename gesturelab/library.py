@@ -1,0 +1,624 @@
+"""Gestures and gesture libraries: value objects and their file format.
+
+A library is a folder::
+
+    LIBRARY/
+      skeleton.json              format "gesturelab.skeleton", version 1
+      wave/
+        gesture.json             format "gesturelab.gesture", version 1
+        vertex_000.npz           one prototype per vertex of {0, 1}^n
+        ...
+        vertex_111.npz
+      bow/
+        ...
+
+Every ``gesture.json`` holds the gesture's name, letter, axes, description,
+end effectors, joint names and frame time. Each ``vertex_<bits>.npz`` (bits in
+axis order; ``vertex.npz`` for a gesture without axes) holds arrays
+``rotations`` (frames, joints, 4) float64 local quaternions ``(x, y, z, w)``,
+``joint_names`` (joints,) unicode, ``frame_time_s`` () float64 and optionally
+``root_translation_m`` (frames, 3) float64. Prototypes are separate files so
+one recorded take can replace one vertex (`save_prototype`) without
+rewriting the rest. Every file is written atomically and validated on read;
+nothing is pickled. docs/gesture-library.md is the full specification.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+
+import numpy as np
+
+from ._files import FileFormatError, read_json, read_npz, write_json_atomic, write_npz_atomic
+from .motion import Motion, PrototypeSet, Skeleton, Vertex, vertices
+from .skeleton import read_skeleton, write_skeleton
+
+__all__ = [
+    "GESTURE_FILE",
+    "GESTURE_FORMAT",
+    "GESTURE_VERSION",
+    "SKELETON_FILE",
+    "Gesture",
+    "GestureLibrary",
+    "create_gesture",
+    "missing_vertices",
+    "prototype_filename",
+    "read_gesture",
+    "read_library",
+    "save_gesture",
+    "save_library",
+    "save_prototype",
+]
+
+GESTURE_FORMAT = "gesturelab.gesture"
+GESTURE_VERSION = 1
+GESTURE_FILE = "gesture.json"
+SKELETON_FILE = "skeleton.json"
+
+_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
+
+
+def _check_name(name: object) -> str:
+    if not isinstance(name, str) or not _NAME.match(name):
+        raise ValueError(
+            f"a gesture name must be lowercase letters, digits, '_' or '-' (it names a "
+            f"folder), got {name!r}"
+        )
+    return name
+
+
+def _check_letter(letter: object) -> str:
+    if not (isinstance(letter, str) and len(letter) == 1 and letter.isalpha()):
+        raise ValueError(f"a gesture's letter must be one alphabetic character, got {letter!r}")
+    return letter.lower()
+
+
+def prototype_filename(vertex: Sequence[int]) -> str:
+    """File name of a vertex's prototype: ``vertex_101.npz``; ``vertex.npz`` for ``()``."""
+    bits = "".join(str(int(c)) for c in vertex)
+    return f"vertex_{bits}.npz" if bits else "vertex.npz"
+
+
+@dataclass(frozen=True)
+class Gesture:
+    """A named gesture bound to a letter, with its prototype motions.
+
+    Parameters
+    ----------
+    name : str
+        Lowercase, digits, ``_`` or ``-``; it names the gesture's folder.
+    letter : str
+        One alphabetic character (stored lowercase) that selects the gesture.
+    prototypes : PrototypeSet
+        The 2^n prototypes; their axes are the gesture's expression axes.
+    description : str
+        What the gesture looks like and what each axis changes.
+    end_effectors : sequence of str
+        Joints whose paths show the gesture's size (the checks measure them),
+        e.g. ``("right_hand",)``.
+    axis_descriptions : mapping of str to str, optional
+        For each axis, what 0 and 1 mean.
+    """
+
+    name: str
+    letter: str
+    prototypes: PrototypeSet
+    description: str = ""
+    end_effectors: tuple[str, ...] = ()
+    axis_descriptions: Mapping[str, str] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        name = _check_name(self.name)
+        letter = _check_letter(self.letter)
+        if not isinstance(self.prototypes, PrototypeSet):
+            raise TypeError(
+                f"prototypes must be a PrototypeSet, got {type(self.prototypes).__name__}"
+            )
+        effectors = tuple(self.end_effectors)
+        unknown = [j for j in effectors if j not in self.prototypes.joint_names]
+        if unknown:
+            raise ValueError(
+                f"gesture {name!r}: end effectors {unknown} are not joints of its prototypes"
+            )
+        descr = dict(self.axis_descriptions)
+        extra = sorted(set(descr) - set(self.prototypes.axes))
+        if extra:
+            raise ValueError(
+                f"gesture {name!r}: axis_descriptions name axes {extra} not in "
+                f"{self.prototypes.axes}"
+            )
+        protos = self.prototypes
+        if protos.name != name:
+            protos = PrototypeSet(protos.axes, protos.prototypes, name=name)
+        object.__setattr__(self, "name", name)
+        object.__setattr__(self, "letter", letter)
+        object.__setattr__(self, "prototypes", protos)
+        object.__setattr__(self, "description", str(self.description))
+        object.__setattr__(self, "end_effectors", effectors)
+        object.__setattr__(self, "axis_descriptions", MappingProxyType(descr))
+
+    @property
+    def axes(self) -> tuple[str, ...]:
+        return self.prototypes.axes
+
+    @property
+    def vertices(self) -> list[Vertex]:
+        return self.prototypes.vertices
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return self.prototypes.joint_names
+
+    @property
+    def frame_time_s(self) -> float:
+        return self.prototypes.frame_time_s
+
+    def __getitem__(self, vertex: Vertex) -> Motion:
+        return self.prototypes[vertex]
+
+
+@dataclass(frozen=True)
+class GestureLibrary:
+    """A skeleton and the gestures performed on it.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    gestures : mapping of str to Gesture, or sequence of Gesture
+        Every gesture's joints must be the skeleton's, in order; letters must
+        be unique.
+    """
+
+    skeleton: Skeleton
+    gestures: Mapping[str, Gesture]
+
+    def __post_init__(self) -> None:
+        items = (
+            list(self.gestures.values())
+            if isinstance(self.gestures, Mapping)
+            else list(self.gestures)
+        )
+        by_name: dict[str, Gesture] = {}
+        by_letter: dict[str, str] = {}
+        for g in items:
+            if not isinstance(g, Gesture):
+                raise TypeError(f"expected Gesture objects, got {type(g).__name__}")
+            if g.name in by_name:
+                raise ValueError(f"two gestures are named {g.name!r}")
+            if g.letter in by_letter:
+                raise ValueError(
+                    f"gestures {by_letter[g.letter]!r} and {g.name!r} are both bound to "
+                    f"letter {g.letter!r}"
+                )
+            if g.joint_names != self.skeleton.joint_names:
+                raise ValueError(
+                    f"gesture {g.name!r} has joints {list(g.joint_names)}, expected the "
+                    f"skeleton's {list(self.skeleton.joint_names)}"
+                )
+            by_name[g.name] = g
+            by_letter[g.letter] = g.name
+        object.__setattr__(self, "gestures", MappingProxyType(dict(sorted(by_name.items()))))
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.gestures)
+
+    @property
+    def letters(self) -> dict[str, str]:
+        """Letter -> gesture name."""
+        return {g.letter: g.name for g in self.gestures.values()}
+
+    def __getitem__(self, name: str) -> Gesture:
+        try:
+            return self.gestures[name]
+        except KeyError:
+            raise KeyError(f"no gesture named {name!r}; the library has {self.names}") from None
+
+    def __iter__(self) -> Iterator[Gesture]:
+        return iter(self.gestures.values())
+
+    def __len__(self) -> int:
+        return len(self.gestures)
+
+    def gesture_for_letter(self, letter: str) -> Gesture:
+        """The gesture bound to `letter` (case-insensitive)."""
+        key = letter.lower() if isinstance(letter, str) else letter
+        for g in self.gestures.values():
+            if g.letter == key:
+                return g
+        raise KeyError(
+            f"no gesture is bound to letter {letter!r}; bound letters are {sorted(self.letters)}"
+        )
+
+
+# -- writing -----------------------------------------------------------------
+
+
+def _gesture_meta(
+    *,
+    name: str,
+    letter: str,
+    axes: Sequence[str],
+    joint_names: Sequence[str],
+    frame_time_s: float,
+    description: str,
+    end_effectors: Sequence[str],
+    axis_descriptions: Mapping[str, str],
+) -> dict:
+    return {
+        "format": GESTURE_FORMAT,
+        "version": GESTURE_VERSION,
+        "name": name,
+        "letter": letter,
+        "axes": list(axes),
+        "axis_descriptions": dict(axis_descriptions),
+        "description": description,
+        "end_effectors": list(end_effectors),
+        "joint_names": list(joint_names),
+        "frame_time_s": float(frame_time_s),
+        "prototype_files": {
+            "".join(map(str, v)): prototype_filename(v) for v in vertices(len(axes))
+        },
+    }
+
+
+def _motion_arrays(motion: Motion) -> dict[str, np.ndarray]:
+    arrays = {
+        "rotations": np.asarray(motion.rotations, dtype=np.float64),
+        "joint_names": np.array(motion.joint_names, dtype=str),
+        "frame_time_s": np.array(motion.frame_time_s, dtype=np.float64),
+    }
+    if motion.root_translation_m is not None:
+        arrays["root_translation_m"] = np.asarray(motion.root_translation_m, dtype=np.float64)
+    return arrays
+
+
+def save_gesture(
+    folder: str | os.PathLike, gesture: Gesture, *, skeleton: Skeleton | None = None
+) -> Path:
+    """Write a gesture into a library folder, replacing one of the same name.
+
+    Parameters
+    ----------
+    folder : path-like
+        The library folder; the gesture goes to ``folder/<name>/``.
+    gesture : Gesture
+    skeleton : Skeleton, optional
+        Written as ``folder/skeleton.json`` when given. When not given and the
+        folder has no skeleton yet, the shipped upper-body skeleton is written
+        if the gesture's joints are its joints; otherwise a ValueError asks
+        for one.
+
+    Returns
+    -------
+    Path
+        The gesture's folder.
+    """
+    if not isinstance(gesture, Gesture):
+        raise TypeError(f"expected a Gesture, got {type(gesture).__name__}")
+    root = Path(folder)
+    _ensure_skeleton(root, gesture.joint_names, skeleton)
+    gdir = root / gesture.name
+    # Prototypes first, metadata last: a reader never sees metadata that
+    # points at prototypes not yet written.
+    for v in gesture.vertices:
+        write_npz_atomic(gdir / prototype_filename(v), _motion_arrays(gesture[v]))
+    meta = _gesture_meta(
+        name=gesture.name,
+        letter=gesture.letter,
+        axes=gesture.axes,
+        joint_names=gesture.joint_names,
+        frame_time_s=gesture.frame_time_s,
+        description=gesture.description,
+        end_effectors=gesture.end_effectors,
+        axis_descriptions=gesture.axis_descriptions,
+    )
+    write_json_atomic(gdir / GESTURE_FILE, meta)
+    # Vertex files of an earlier version with other axes would be orphans.
+    keep = {prototype_filename(v) for v in gesture.vertices}
+    for stale in gdir.glob("vertex*.npz"):
+        if stale.name not in keep:
+            stale.unlink()
+    return gdir
+
+
+def _ensure_skeleton(root: Path, joint_names: Sequence[str], skeleton: Skeleton | None) -> None:
+    path = root / SKELETON_FILE
+    if skeleton is not None:
+        if tuple(skeleton.joint_names) != tuple(joint_names):
+            raise ValueError(
+                f"the skeleton's joints {list(skeleton.joint_names)} are not the gesture's "
+                f"{list(joint_names)}"
+            )
+        write_skeleton(path, skeleton)
+        return
+    if path.exists():
+        existing = read_skeleton(path)
+        if existing.joint_names != tuple(joint_names):
+            raise ValueError(
+                f"{path} has joints {list(existing.joint_names)}, but the gesture has "
+                f"{list(joint_names)}"
+            )
+        return
+    from .skeleton import upper_body_skeleton
+
+    default = upper_body_skeleton()
+    if default.joint_names != tuple(joint_names):
+        raise ValueError(
+            f"{root} has no {SKELETON_FILE} and the gesture's joints are not the shipped "
+            "upper-body skeleton's; pass skeleton="
+        )
+    write_skeleton(path, default)
+
+
+def save_library(folder: str | os.PathLike, library: GestureLibrary) -> Path:
+    """Write a whole library (skeleton and every gesture) into `folder`."""
+    root = Path(folder)
+    write_skeleton(root / SKELETON_FILE, library.skeleton)
+    for g in library:
+        save_gesture(root, g)
+    return root
+
+
+def create_gesture(
+    folder: str | os.PathLike,
+    name: str,
+    *,
+    letter: str,
+    axes: Sequence[str],
+    frame_time_s: float,
+    skeleton: Skeleton | None = None,
+    description: str = "",
+    end_effectors: Sequence[str] = (),
+    axis_descriptions: Mapping[str, str] | None = None,
+) -> Path:
+    """Start an empty gesture (metadata only) to fill vertex by vertex.
+
+    The folder's skeleton (written as in `save_gesture` if absent) fixes the
+    joints. Fill it with `save_prototype`; `read_gesture` refuses it until
+    every vertex is present, and `missing_vertices` says which are not.
+
+    Returns
+    -------
+    Path
+        The gesture's folder.
+    """
+    name = _check_name(name)
+    letter = _check_letter(letter)
+    axes = tuple(axes)
+    if len(set(axes)) != len(axes) or not all(isinstance(a, str) and a for a in axes):
+        raise ValueError(f"axes must be unique non-empty strings, got {list(axes)}")
+    ft = float(frame_time_s)
+    if not np.isfinite(ft) or ft <= 0:
+        raise ValueError(f"expected a positive frame_time_s, got {frame_time_s!r}")
+    root = Path(folder)
+    if skeleton is None and (root / SKELETON_FILE).exists():
+        skeleton = read_skeleton(root / SKELETON_FILE)
+    if skeleton is None:
+        from .skeleton import upper_body_skeleton
+
+        skeleton = upper_body_skeleton()
+    unknown = [j for j in end_effectors if j not in skeleton.joint_names]
+    if unknown:
+        raise ValueError(f"end effectors {unknown} are not joints of the skeleton")
+    descr = dict(axis_descriptions or {})
+    _ensure_skeleton(root, skeleton.joint_names, skeleton)
+    gdir = root / name
+    meta = _gesture_meta(
+        name=name,
+        letter=letter,
+        axes=axes,
+        joint_names=skeleton.joint_names,
+        frame_time_s=ft,
+        description=description,
+        end_effectors=end_effectors,
+        axis_descriptions=descr,
+    )
+    write_json_atomic(gdir / GESTURE_FILE, meta)
+    return gdir
+
+
+def save_prototype(
+    folder: str | os.PathLike, gesture_name: str, vertex: Sequence[int], motion: Motion
+) -> Path:
+    """Write or replace ONE prototype of a gesture in a library folder.
+
+    This is how a recorded take becomes a prototype. The gesture must already
+    exist in `folder` (`save_gesture` a copy of a shipped one, or
+    `create_gesture` an empty one). The motion is checked against the
+    gesture's metadata before anything is written, and the file is replaced
+    atomically, so a failed call leaves the old prototype in place.
+
+    Parameters
+    ----------
+    folder : path-like
+        The library folder.
+    gesture_name : str
+    vertex : sequence of int
+        One of the gesture's vertices, e.g. ``(1, 0, 1)`` in axis order.
+    motion : Motion
+        Same joint names (in order) and frame time as the gesture, at least
+        two frames; root translation only if the gesture's other prototypes
+        have it (`read_gesture` checks that across vertices).
+
+    Returns
+    -------
+    Path
+        The prototype's file.
+    """
+    gdir = Path(folder) / _check_name(gesture_name)
+    meta = _read_meta(gdir / GESTURE_FILE)
+    axes = meta["axes"]
+    v = tuple(int(c) for c in vertex) if isinstance(vertex, Sequence) else None
+    if (
+        v is None
+        or v not in vertices(len(axes))
+        or any(not isinstance(c, int | np.integer) for c in vertex)
+    ):
+        raise ValueError(
+            f"gesture {gesture_name!r} has axes {axes}; expected a vertex of {len(axes)} "
+            f"zeros and ones, got {vertex!r}"
+        )
+    if not isinstance(motion, Motion):
+        raise TypeError(f"expected a Motion, got {type(motion).__name__}")
+    if list(motion.joint_names) != meta["joint_names"]:
+        raise ValueError(
+            f"the motion's joints {list(motion.joint_names)} are not gesture "
+            f"{gesture_name!r}'s {meta['joint_names']}"
+        )
+    if not np.isclose(motion.frame_time_s, meta["frame_time_s"], rtol=1e-9, atol=0):
+        raise ValueError(
+            f"the motion's frame_time_s is {motion.frame_time_s}, gesture {gesture_name!r} "
+            f"uses {meta['frame_time_s']}; resample the take first"
+        )
+    if motion.n_frames < 2:
+        raise ValueError(f"a prototype needs at least 2 frames, got {motion.n_frames}")
+    return write_npz_atomic(gdir / prototype_filename(v), _motion_arrays(motion))
+
+
+# -- reading -----------------------------------------------------------------
+
+
+def _field(meta: dict, path: Path, key: str, kinds: type | tuple[type, ...], what: str):
+    if key not in meta:
+        raise FileFormatError(path, f"'{key}' is missing (expected {what})")
+    val = meta[key]
+    if not isinstance(val, kinds) or isinstance(val, bool):
+        raise FileFormatError(path, f"'{key}' should be {what}, got {val!r:.80}")
+    return val
+
+
+def _read_meta(path: Path) -> dict:
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: no such gesture file")
+    meta = read_json(path, kind=GESTURE_FORMAT, version=GESTURE_VERSION)
+    name = _field(meta, path, "name", str, "the gesture's name")
+    try:
+        _check_name(name)
+        _check_letter(_field(meta, path, "letter", str, "one letter"))
+    except ValueError as exc:
+        raise FileFormatError(path, str(exc)) from None
+    if path.parent.name != name:
+        raise FileFormatError(
+            path, f"names gesture {name!r} but lies in folder {path.parent.name!r}"
+        )
+    axes = _field(meta, path, "axes", list, "a list of axis names")
+    if not all(isinstance(a, str) and a for a in axes) or len(set(axes)) != len(axes):
+        raise FileFormatError(path, f"'axes' should be unique non-empty strings, got {axes!r}")
+    joints = _field(meta, path, "joint_names", list, "a list of joint names")
+    if not joints or not all(isinstance(j, str) and j for j in joints):
+        raise FileFormatError(
+            path, f"'joint_names' should be non-empty strings, got {joints!r:.80}"
+        )
+    ft = _field(meta, path, "frame_time_s", (int, float), "a positive number of seconds")
+    if not ft > 0:
+        raise FileFormatError(path, f"'frame_time_s' should be positive, got {ft!r}")
+    meta["frame_time_s"] = float(ft)
+    meta.setdefault("description", "")
+    meta.setdefault("end_effectors", [])
+    meta.setdefault("axis_descriptions", {})
+    _field(meta, path, "description", str, "a string")
+    _field(meta, path, "end_effectors", list, "a list of joint names")
+    _field(meta, path, "axis_descriptions", dict, "an object of axis -> text")
+    return meta
+
+
+def _read_prototype(path: Path, meta: dict) -> Motion:
+    if not path.exists():
+        raise FileFormatError(
+            path.parent / GESTURE_FILE,
+            f"prototype file {path.name} is missing (gesture {meta['name']!r} needs all "
+            f"{2 ** len(meta['axes'])} vertices)",
+        )
+    arrays = read_npz(path, required={"rotations": 3, "joint_names": 1, "frame_time_s": 0})
+    names = [str(n) for n in arrays["joint_names"]]
+    if names != meta["joint_names"]:
+        raise FileFormatError(
+            path, f"joint_names {names} differ from the gesture's {meta['joint_names']}"
+        )
+    ft = float(arrays["frame_time_s"])
+    if not np.isclose(ft, meta["frame_time_s"], rtol=1e-9, atol=0):
+        raise FileFormatError(
+            path, f"frame_time_s {ft} differs from the gesture's {meta['frame_time_s']}"
+        )
+    rot = arrays["rotations"]
+    if rot.dtype.kind != "f":
+        raise FileFormatError(path, f"'rotations' should be floating point, got dtype {rot.dtype}")
+    if rot.shape[1:] != (len(names), 4) or rot.shape[0] < 2:
+        raise FileFormatError(
+            path,
+            f"'rotations' should have shape (frames >= 2, {len(names)}, 4), got {rot.shape}",
+        )
+    trans = arrays.get("root_translation_m")
+    try:
+        return Motion(tuple(names), rot, ft, trans)
+    except ValueError as exc:
+        raise FileFormatError(path, str(exc)) from None
+
+
+def read_gesture(folder: str | os.PathLike) -> Gesture:
+    """Read one gesture folder (``.../<name>/``) with full validation.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the folder has no ``gesture.json``.
+    FileFormatError
+        On a malformed, incomplete or inconsistent file; the message names
+        the file and the problem.
+    """
+    gdir = Path(folder)
+    meta_path = gdir / GESTURE_FILE
+    meta = _read_meta(meta_path)
+    protos = {
+        v: _read_prototype(gdir / prototype_filename(v), meta) for v in vertices(len(meta["axes"]))
+    }
+    try:
+        pset = PrototypeSet(tuple(meta["axes"]), protos, name=meta["name"])
+        return Gesture(
+            name=meta["name"],
+            letter=meta["letter"],
+            prototypes=pset,
+            description=meta["description"],
+            end_effectors=tuple(meta["end_effectors"]),
+            axis_descriptions=meta["axis_descriptions"],
+        )
+    except (ValueError, TypeError) as exc:
+        raise FileFormatError(meta_path, str(exc)) from None
+
+
+def missing_vertices(folder: str | os.PathLike, gesture_name: str) -> list[Vertex]:
+    """Vertices of a gesture in a library folder that have no prototype file yet."""
+    gdir = Path(folder) / _check_name(gesture_name)
+    meta = _read_meta(gdir / GESTURE_FILE)
+    return [v for v in vertices(len(meta["axes"])) if not (gdir / prototype_filename(v)).exists()]
+
+
+def read_library(folder: str | os.PathLike) -> GestureLibrary:
+    """Read a library folder: ``skeleton.json`` and every ``*/gesture.json``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the folder or its skeleton file is absent.
+    FileFormatError
+        If any file is malformed or the gestures disagree with the skeleton
+        or with each other (two bound to one letter).
+    """
+    root = Path(folder)
+    if not root.is_dir():
+        raise FileNotFoundError(f"{root}: no such gesture library folder")
+    skel_path = root / SKELETON_FILE
+    if not skel_path.exists():
+        raise FileNotFoundError(f"{skel_path}: a gesture library needs a {SKELETON_FILE}")
+    skeleton = read_skeleton(skel_path)
+    gestures = [read_gesture(p.parent) for p in sorted(root.glob(f"*/{GESTURE_FILE}"))]
+    try:
+        return GestureLibrary(skeleton, {g.name: g for g in gestures})
+    except ValueError as exc:
+        raise FileFormatError(root, str(exc)) from None

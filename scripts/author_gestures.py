@@ -1,0 +1,377 @@
+"""Author the shipped gesture library (sample_data/gestures) from keyframes.
+
+These prototypes are authored, not captured: each is a few keyframed poses
+(joint angles in degrees, within ordinary human ranges) joined by
+minimum-jerk transitions, in three phases: preparation (from the rest pose
+with arms hanging), stroke, retraction (back to rest). The expression axes
+act as follows, and `gesturelab.checks` verifies the measurable part:
+
+- size: joint excursions grow, so end-effector paths are longer and wider;
+- speed: every phase is shorter (the fast prototype has fewer frames);
+- force: stroke transitions finish in a fraction of their time and then hold,
+  so the same excursion happens with sharper accelerations and stops.
+
+Run from the repository root: ``.venv/bin/python scripts/author_gestures.py``
+(``--out FOLDER`` writes elsewhere). It is deterministic.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gesturelab import quat
+from gesturelab.checks import check_library
+from gesturelab.library import Gesture, GestureLibrary, save_library
+from gesturelab.motion import Motion, PrototypeSet, vertices
+from gesturelab.skeleton import UPPER_BODY_JOINTS, upper_body_skeleton
+
+FRAME_TIME_S = 0.02  # 50 Hz, the trackers' rate
+OUT = Path(__file__).resolve().parents[1] / "sample_data" / "gestures"
+
+Pose = dict[str, np.ndarray]
+
+# -- rotations in the skeleton's conventions (see gesturelab.skeleton) -------
+
+
+def rot(*steps: tuple[str, float]) -> np.ndarray:
+    """Compose rotations about the parent's x/y/z axes, applied in order (degrees)."""
+    q = quat.identity()
+    for axis, deg in steps:
+        v = np.zeros(3)
+        v["xyz".index(axis)] = np.radians(deg)
+        q = quat.multiply(quat.quat_from_rotvec(v), q)
+    return q
+
+
+def mirror(q: np.ndarray) -> np.ndarray:
+    """A left-side rotation reflected through the x = 0 plane (for the right side)."""
+    return np.array([q[0], -q[1], -q[2], q[3]])
+
+
+def arm(
+    side: str,
+    *,
+    abduct: float = 12.0,
+    flex: float = 0.0,
+    horizontal: float = 0.0,
+    twist: float = 0.0,
+    elbow: float = 10.0,
+    wrist: float = 0.0,
+    clavicle: float = 0.0,
+) -> Pose:
+    """One arm's local rotations from anatomical angles in degrees.
+
+    abduct: raise sideways from hanging (0 hanging, 90 horizontal);
+    flex: raise forwards from hanging; horizontal: swing a raised arm forwards;
+    twist: external (+) / internal (-) rotation of the upper arm about itself;
+    elbow: flexion (0 straight, ranges 0..145); wrist: flexion of the hand
+    towards the palm side of the forearm's bend; clavicle: shoulder elevation.
+    """
+    upper = rot(("x", -twist), ("z", -90.0 + abduct), ("x", -flex), ("y", -horizontal))
+    poses = {
+        "clavicle": rot(("z", clavicle)),
+        "upper_arm": upper,
+        "forearm": rot(("y", -elbow)),
+        "hand": rot(("y", -wrist)),
+    }
+    if side == "right":
+        poses = {k: mirror(q) for k, q in poses.items()}
+    return {f"{side}_{k}": q for k, q in poses.items()}
+
+
+def torso(
+    *,
+    hips: float = 0.0,
+    spine: float = 0.0,
+    chest: float = 0.0,
+    neck: float = 0.0,
+    head: float = 0.0,
+    head_tilt: float = 0.0,
+    turn: float = 0.0,
+) -> Pose:
+    """Forward flexion (degrees, + bends forward) per torso joint; turn about y."""
+    return {
+        "hips": rot(("x", hips)),
+        "spine": rot(("x", spine), ("y", turn / 2)),
+        "chest": rot(("x", chest), ("y", turn / 2)),
+        "neck": rot(("x", neck)),
+        "head": rot(("x", head), ("z", head_tilt)),
+    }
+
+
+def pose(*parts: Pose) -> Pose:
+    """Merge partial poses over the rest pose (arms hanging, torso upright)."""
+    out = {name: quat.identity() for name in UPPER_BODY_JOINTS}
+    out.update(torso())
+    out.update(arm("left"))
+    out.update(arm("right"))
+    for p in parts:
+        out.update(p)
+    return out
+
+
+REST = pose()
+
+# -- timing -------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A transition to `target` over `duration_s`; `finish` is the fraction
+    of the segment in which the transition completes (then it holds)."""
+
+    target: Pose
+    duration_s: float
+    finish: float = 1.0
+
+
+def min_jerk(t: np.ndarray) -> np.ndarray:
+    """Minimum-jerk profile on [0, 1]: zero velocity and acceleration at both ends."""
+    t = np.clip(t, 0.0, 1.0)
+    return t**3 * (10.0 - 15.0 * t + 6.0 * t * t)
+
+
+def render(segments: list[Segment], *, start: Pose = REST) -> Motion:
+    """Sample keyframe transitions at 50 Hz into a Motion."""
+    total = sum(s.duration_s for s in segments)
+    n = round(total / FRAME_TIME_S) + 1
+    t = np.arange(n) * FRAME_TIME_S
+    starts = np.concatenate([[0.0], np.cumsum([s.duration_s for s in segments])])
+    rotations = np.empty((n, len(UPPER_BODY_JOINTS), 4))
+    prev = start
+    for i, seg in enumerate(segments):
+        last = i == len(segments) - 1
+        sel = (t >= starts[i] - 1e-9) & ((t < starts[i + 1] - 1e-9) | last)
+        frac = min_jerk((t[sel] - starts[i]) / (seg.duration_s * seg.finish))
+        for j, name in enumerate(UPPER_BODY_JOINTS):
+            rotations[sel, j] = quat.slerp(prev[name], seg.target[name], frac)
+        prev = seg.target
+    return Motion(UPPER_BODY_JOINTS, rotations, FRAME_TIME_S)
+
+
+def lerp(a: float, b: float, u: float) -> float:
+    return a + (b - a) * u
+
+
+# Per-axis factors shared by all gestures.
+SPEED_SCALE = {0: 1.0, 1: 0.55}  # the fast prototype takes 55% of the slow one's time
+STROKE_FINISH = {0: 1.0, 1: 0.55}  # forceful strokes complete in 55% of their time
+PREP_FINISH = {0: 1.0, 1: 0.8}
+DEFAULT_FORCE = 0.5  # for gestures without a force axis
+
+
+def finish(table: dict[int, float], force: float) -> float:
+    return lerp(table[0], table[1], force)
+
+
+# -- the gestures -------------------------------------------------------------
+
+
+def wave(size: int, speed: int, force: int) -> Motion:
+    """Right hand raised beside the head, forearm swinging in the frontal plane."""
+    k = SPEED_SCALE[speed]
+    abduct = lerp(60.0, 105.0, size)  # elbow below / above shoulder height
+    swing = lerp(12.0, 32.0, size)  # elbow flexion either side of the mean
+    raised = {"abduct": abduct, "twist": 80.0, "horizontal": 15.0}
+    mid_elbow = 80.0
+
+    def at(delta: float) -> Pose:
+        return pose(
+            arm("right", elbow=mid_elbow + delta, wrist=-0.4 * delta, **raised),
+            torso(head_tilt=-3.0 * size),
+        )
+
+    stroke_finish = finish(STROKE_FINISH, force)
+    segs = [Segment(at(0.0), 0.55 * k, finish(PREP_FINISH, force))]
+    for _ in range(3):
+        segs.append(Segment(at(-swing), 0.24 * k, stroke_finish))
+        segs.append(Segment(at(+swing), 0.24 * k, stroke_finish))
+    segs.append(Segment(at(0.0), 0.14 * k, stroke_finish))
+    segs.append(Segment(REST, 0.65 * k))
+    return render(segs)
+
+
+def bow(size: int, speed: int) -> Motion:
+    """Bend forward at the hips and spine, hold, rise; the head follows."""
+    k = SPEED_SCALE[speed]
+    depth = lerp(14.0, 42.0, size)  # total trunk flexion in degrees
+    down = pose(
+        torso(hips=0.6 * depth, spine=0.25 * depth, chest=0.15 * depth, head=0.3 * depth),
+        # The arms swing forward a little less than the trunk bends, so they
+        # hang nearly plumb, hands just in front of the thighs.
+        arm("left", abduct=8.0, flex=0.7 * depth, elbow=15.0),
+        arm("right", abduct=8.0, flex=0.7 * depth, elbow=15.0),
+    )
+    f = DEFAULT_FORCE
+    return render(
+        [
+            Segment(down, 0.9 * k, finish(STROKE_FINISH, f)),
+            Segment(down, 0.4 * k),
+            Segment(REST, 1.0 * k),
+        ]
+    )
+
+
+def shrug(size: int, speed: int) -> Motion:
+    """Shoulders up, forearms forward and out with palms up, head tilted; then relax."""
+    k = SPEED_SCALE[speed]
+    lift = lerp(10.0, 24.0, size)  # clavicle elevation
+    out = lerp(15.0, 50.0, size)  # external rotation of the upper arms
+    elbow = lerp(50.0, 80.0, size)  # forearms forward, near horizontal at 80
+    up = pose(
+        arm("left", clavicle=lift, abduct=6.0, twist=out, elbow=elbow, wrist=-10.0),
+        arm("right", clavicle=lift, abduct=6.0, twist=out, elbow=elbow, wrist=-10.0),
+        torso(head_tilt=lerp(4.0, 12.0, size), neck=-3.0),
+    )
+    f = DEFAULT_FORCE
+    return render(
+        [
+            Segment(up, 0.5 * k, finish(STROKE_FINISH, f)),
+            Segment(up, 0.35 * k),
+            Segment(REST, 0.7 * k),
+        ]
+    )
+
+
+def point(size: int, speed: int, force: int) -> Motion:
+    """Right arm raised forwards to point ahead, a short thrust, hold, return."""
+    k = SPEED_SCALE[speed]
+    flex = lerp(35.0, 88.0, size)  # shoulder flexion: hand at waist / shoulder height
+    elbow = lerp(50.0, 5.0, size)
+    lean = lerp(0.0, 6.0, size)
+    aim = pose(
+        arm("right", flex=flex, abduct=10.0, horizontal=0.0, elbow=elbow, wrist=-5.0),
+        torso(chest=lean, turn=-lerp(3.0, 10.0, size)),
+    )
+    # Preparation: the hand draws up and back, elbow bent, before the thrust.
+    ready = pose(arm("right", flex=0.6 * flex, abduct=12.0, elbow=elbow + 35.0, wrist=5.0))
+    return render(
+        [
+            Segment(ready, 0.45 * k, finish(PREP_FINISH, force)),
+            Segment(aim, 0.3 * k, finish(STROKE_FINISH, force)),
+            Segment(aim, 0.45 * k),
+            Segment(REST, 0.7 * k),
+        ]
+    )
+
+
+def nod(size: int, speed: int, force: int) -> Motion:
+    """Two downward head nods from the neck, back to upright."""
+    k = SPEED_SCALE[speed]
+    depth = lerp(9.0, 24.0, size)
+    down = pose(torso(neck=0.45 * depth, head=0.55 * depth))
+    up = pose(torso(neck=-0.1 * depth, head=-0.1 * depth))
+    sf = finish(STROKE_FINISH, force)
+    return render(
+        [
+            Segment(down, 0.28 * k, sf),
+            Segment(up, 0.26 * k, sf),
+            Segment(down, 0.26 * k, sf),
+            Segment(REST, 0.4 * k),
+        ]
+    )
+
+
+@dataclass(frozen=True)
+class Spec:
+    name: str
+    letter: str
+    axes: tuple[str, ...]
+    build: Callable[..., Motion]
+    end_effectors: tuple[str, ...]
+    description: str
+
+
+AXIS_TEXT = {
+    "size": "0: small excursions; 1: large (longer, wider end-effector path)",
+    "speed": "0: slow; 1: fast (about 55% of the slow duration)",
+    "force": "0: smooth, even transitions; 1: strokes snap into place and hold "
+    "(sharper accelerations)",
+}
+
+SPECS = (
+    Spec(
+        "wave",
+        "w",
+        ("size", "speed", "force"),
+        wave,
+        ("right_hand", "right_hand_end"),
+        "Right hand raised beside the head; the forearm swings side to side three times.",
+    ),
+    Spec(
+        "bow",
+        "b",
+        ("size", "speed"),
+        bow,
+        ("head_end",),
+        "A bow from the hips: the trunk bends forward, holds, and straightens.",
+    ),
+    Spec(
+        "shrug",
+        "s",
+        ("size", "speed"),
+        shrug,
+        ("left_hand", "right_hand"),
+        "Shoulders rise, forearms turn out with open hands, head tilts; then all relax.",
+    ),
+    Spec(
+        "point",
+        "p",
+        ("size", "speed", "force"),
+        point,
+        ("right_hand", "right_hand_end"),
+        "The right arm rises and thrusts forward to point ahead, holds, and returns.",
+    ),
+    Spec(
+        "nod",
+        "n",
+        ("size", "speed", "force"),
+        nod,
+        ("head_end",),
+        "Two nods of the head from the neck, ending upright.",
+    ),
+)
+
+
+def build_library() -> GestureLibrary:
+    gestures = []
+    for spec in SPECS:
+        protos = {v: spec.build(*v) for v in vertices(len(spec.axes))}
+        gestures.append(
+            Gesture(
+                name=spec.name,
+                letter=spec.letter,
+                prototypes=PrototypeSet(spec.axes, protos, name=spec.name),
+                description=spec.description + " Authored by scripts/author_gestures.py.",
+                end_effectors=spec.end_effectors,
+                axis_descriptions={a: AXIS_TEXT[a] for a in spec.axes},
+            )
+        )
+    return GestureLibrary(upper_body_skeleton(), {g.name: g for g in gestures})
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=OUT, help="library folder to write")
+    args = parser.parse_args()
+    lib = build_library()
+    problems = check_library(lib)
+    if problems:
+        raise SystemExit(
+            "refusing to write a library that fails its checks:\n"
+            + "\n".join(f"  {p}" for p in problems)
+        )
+    save_library(args.out, lib)
+    for g in lib:
+        durs = ", ".join(f"{''.join(map(str, v))}:{g[v].duration_s:.2f}s" for v in g.vertices)
+        print(f"{g.name} ({g.letter}) axes {g.axes}: {durs}")
+    print(f"wrote {len(lib)} gestures to {args.out}")
+
+
+if __name__ == "__main__":
+    main()
