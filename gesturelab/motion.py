@@ -88,6 +88,9 @@ class Skeleton:
     def n_joints(self) -> int:
         return len(self.joint_names)
 
+    def __repr__(self) -> str:
+        return f"Skeleton({self.n_joints} joints: {', '.join(self.joint_names)})"
+
     def index(self, joint_name: str) -> int:
         """Index of a joint by name, with a clear error if absent."""
         try:
@@ -233,6 +236,13 @@ class Motion:
     def n_joints(self) -> int:
         return int(self.rotations.shape[1])
 
+    def __repr__(self) -> str:
+        trans = ", with root translation" if self.root_translation_m is not None else ""
+        return (
+            f"Motion({self.n_frames} frames x {self.n_joints} joints at "
+            f"{self.frame_time_s:g} s, {self.duration_s:.3f} s{trans})"
+        )
+
     @property
     def duration_s(self) -> float:
         """``(frames - 1) * frame_time_s``: first frame at 0, last at the duration."""
@@ -323,6 +333,13 @@ class PrototypeSet:
         object.__setattr__(self, "axes", axes)
         object.__setattr__(self, "prototypes", aligned)
         object.__setattr__(self, "name", str(self.name))
+
+    def __repr__(self) -> str:
+        frames = [self[v].n_frames for v in self.vertices]
+        return (
+            f"PrototypeSet({self.name!r}, axes={self.axes}, {len(frames)} prototypes of "
+            f"{min(frames)}-{max(frames)} frames x {len(self.joint_names)} joints)"
+        )
 
     @property
     def n_axes(self) -> int:
