@@ -1,0 +1,600 @@
+"""A byte-exact Flock of Birds emulator, driven by a scripted or synthetic motion.
+
+Two layers, as in the driver:
+
+* `FlockEmulator` is the device: bytes of commands in, bytes of answers and
+  records out, on a virtual clock the caller advances. It knows nothing of
+  ports or threads, so it is tested by calling it.
+* `PtyEmulator` serves a `FlockEmulator` on a pseudo-terminal from a thread,
+  so the real driver (pyserial on the slave end) talks to it exactly as to a
+  device on ``/dev/ttyUSB0``. Its clock may run faster than real time.
+
+The motion comes from a `SensorSource`: `ScriptedSource` plays sampled
+orientations (with `ScriptedSource.from_motion` a gesture prototype seen
+through chosen sensor mountings, with noise), `ScriptedSource.synthetic` a
+smooth random motion. The script's time starts when the host first asks for
+data (the first STREAM or POINT), so a recording's first record is the
+script's first instant.
+
+Faults are scheduled by record count (`Fault`): garbage bytes, a dropped
+byte, a stall, going silent, or pulling the plug (closing the pty).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import select
+import threading
+import time
+import tty
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .. import quat
+from ..motion import Motion, Skeleton
+from .protocol import (
+    CHANGE_DATA_BYTES,
+    EXAMINE_REPLY_BYTES,
+    FULL_SCALE_INCH,
+    MAX_FBB_ADDRESS,
+    BirdStatus,
+    Command,
+    Hemisphere,
+    OutputFormat,
+    Parameter,
+    encode_record,
+)
+
+__all__ = [
+    "Fault",
+    "FlockEmulator",
+    "PtyEmulator",
+    "ScriptedSource",
+    "SensorSource",
+]
+
+
+class SensorSource:
+    """What the emulated sensors measure over time (subclass and override `sample`)."""
+
+    n_sensors: int = 1
+
+    def sample(self, t_s: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Orientations, shape (n, 4) (x, y, z, w, in the transmitter frame), and
+        positions, shape (n, 3), in metres."""
+        raise NotImplementedError
+
+
+class ScriptedSource(SensorSource):
+    """Sampled sensor orientations (and positions) played back with slerp.
+
+    Parameters
+    ----------
+    quaternion_xyzw : array_like, shape (frames, n_sensors, 4)
+    frame_time_s : float
+    position_m : array_like, shape (frames, n_sensors, 3), optional
+        Zeros if omitted.
+    noise_deg : float
+        Standard deviation of a random rotation added to each sample, per
+        axis, in degrees (0 for none).
+    seed : int or None
+        Seed of the noise generator (each source has its own).
+
+    Before the first frame and after the last the first and last are held.
+    """
+
+    def __init__(self, quaternion_xyzw: ArrayLike, *, frame_time_s: float,
+                 position_m: ArrayLike | None = None, noise_deg: float = 0.0,
+                 seed: int | None = 0) -> None:
+        q = quat.as_unit_quaternions(quaternion_xyzw, name="sensor orientations")
+        if q.ndim != 3:
+            raise ValueError(
+                f"expected sensor orientations of shape (frames, sensors, 4), got {q.shape}")
+        if not frame_time_s > 0:
+            raise ValueError(f"expected a positive frame_time_s, got {frame_time_s!r}")
+        self.quaternion_xyzw = quat.make_continuous(q, axis=0)
+        self.frame_time_s = float(frame_time_s)
+        self.n_sensors = q.shape[1]
+        if position_m is None:
+            self.position_m = np.zeros((*q.shape[:2], 3))
+        else:
+            self.position_m = np.asarray(position_m, dtype=np.float64)
+            if self.position_m.shape != (*q.shape[:2], 3):
+                raise ValueError(f"expected position_m of shape {(*q.shape[:2], 3)}, "
+                                 f"got {self.position_m.shape}")
+        self.noise_rad = float(np.radians(noise_deg))
+        self._rng = np.random.default_rng(seed)
+
+    @property
+    def duration_s(self) -> float:
+        return (len(self.quaternion_xyzw) - 1) * self.frame_time_s
+
+    def sample(self, t_s: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        n = len(self.quaternion_xyzw)
+        f = min(max(t_s / self.frame_time_s, 0.0), n - 1.0)
+        i0 = min(int(f), n - 2) if n > 1 else 0
+        u = f - i0
+        if n > 1:
+            q = quat.slerp(self.quaternion_xyzw[i0], self.quaternion_xyzw[i0 + 1], u)
+            p = (1 - u) * self.position_m[i0] + u * self.position_m[i0 + 1]
+        else:
+            q, p = self.quaternion_xyzw[0], self.position_m[0]
+        if self.noise_rad > 0:
+            noise = self._rng.normal(0.0, self.noise_rad, (self.n_sensors, 3))
+            jitter = quat.quat_from_rotvec(noise)
+            q = quat.multiply(q, jitter)
+        return q, p
+
+    @classmethod
+    def synthetic(cls, n_sensors: int = 1, *, duration_s: float = 4.0, frame_time_s: float = 0.01,
+                  amplitude_deg: float = 40.0, frequency_hz: float = 0.5, noise_deg: float = 0.0,
+                  seed: int | None = 0) -> ScriptedSource:
+        """Smooth random motion: each sensor swings about its own random axis."""
+        rng = np.random.default_rng(seed)
+        t = np.arange(round(duration_s / frame_time_s) + 1) * frame_time_s
+        axes = rng.normal(size=(n_sensors, 3))
+        axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+        phase = rng.uniform(0, 2 * np.pi, n_sensors)
+        base = quat.quat_from_rotvec(rng.normal(0, 0.5, (n_sensors, 3)))
+        angle = np.radians(amplitude_deg) * np.sin(2 * np.pi * frequency_hz * t[:, None] + phase)
+        q = quat.multiply(base, quat.quat_from_rotvec(angle[..., None] * axes))
+        pos = 0.3 * np.stack([np.sin(0.7 * t), np.cos(0.5 * t), 0.2 * t / max(t[-1], 1e-9)], -1)
+        pos = np.repeat(pos[:, None], n_sensors, axis=1) + rng.uniform(-0.1, 0.1, (n_sensors, 3))
+        return cls(q, frame_time_s=frame_time_s, position_m=pos, noise_deg=noise_deg, seed=seed)
+
+    @classmethod
+    def from_motion(
+        cls,
+        motion: Motion,
+        skeleton: Skeleton,
+        *,
+        joint_names: Sequence[str],
+        mounting_xyzw: ArrayLike | None = None,
+        transmitter_xyzw: ArrayLike | None = None,
+        lead_in_s: float = 0.0,
+        lead_in_rotations: ArrayLike | None = None,
+        tail_s: float = 0.0,
+        noise_deg: float = 0.0,
+        seed: int | None = 0,
+    ) -> ScriptedSource:
+        """Sensors strapped to a skeleton performing `motion`.
+
+        Sensor orientation = segment global orientation x fixed mounting
+        offset, seen from the transmitter: ``T^-1 * G_segment * M``.
+
+        Parameters
+        ----------
+        motion : Motion
+            Local joint rotations, joints named as in `skeleton`.
+        skeleton : Skeleton
+        joint_names : sequence of str, length n
+            The segment each sensor is strapped to.
+        mounting_xyzw : array_like, shape (n, 4), optional
+            Each sensor's orientation on its segment (identity if omitted).
+        transmitter_xyzw : array_like, shape (4,), optional
+            The transmitter's orientation in the skeleton's world frame.
+        lead_in_s, tail_s : float
+            Seconds to hold a pose before the motion (the reference pose) and
+            its last frame after.
+        lead_in_rotations : array_like, shape (J, 4), optional
+            Local rotations held during the lead-in; the motion's first frame
+            if omitted.
+        noise_deg : float
+        seed : int or None
+        """
+        idx = [skeleton.index(j) for j in joint_names]
+        if tuple(motion.joint_names) != tuple(skeleton.joint_names):
+            raise ValueError(f"the motion's joints {list(motion.joint_names)} are not the "
+                             f"skeleton's {list(skeleton.joint_names)}")
+        ft = motion.frame_time_s
+        lead = motion.rotations[0] if lead_in_rotations is None else quat.as_unit_quaternions(
+            lead_in_rotations, name="lead-in rotations")
+        n_lead = round(lead_in_s / ft)
+        n_tail = round(tail_s / ft)
+        local = np.concatenate([np.repeat(lead[None], n_lead, axis=0), motion.rotations,
+                                np.repeat(motion.rotations[-1:], n_tail, axis=0)])
+        glob = skeleton.global_rotations(local)[:, idx]
+        pos = skeleton.positions_m(local)[:, idx]
+        m = quat.identity((len(idx),)) if mounting_xyzw is None else quat.as_unit_quaternions(
+            mounting_xyzw, name="mounting offsets")
+        t = quat.identity() if transmitter_xyzw is None else quat.as_unit_quaternions(
+            transmitter_xyzw, name="transmitter orientation")
+        t_inv = quat.conjugate(t)
+        sensor = quat.multiply(t_inv, quat.multiply(glob, m))
+        # Positions relative to a transmitter 0.5 m in front of the hips, in its frame.
+        rel = quat.rotate_vectors(t_inv, pos - np.array([0.0, 1.2, 0.5]))
+        return cls(sensor, frame_time_s=ft, position_m=rel, noise_deg=noise_deg, seed=seed)
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A fault on the emulator's output, scheduled by records sent so far.
+
+    Use the constructors: ``Fault.garbage(after_record, data)``,
+    ``Fault.drop_byte(record, index)``, ``Fault.stall(after_record,
+    duration_s)`` (real seconds; records due meanwhile follow in a burst, as
+    from a buffering adapter), ``Fault.silence(after_record)`` (the device
+    stops answering anything), ``Fault.unplug(after_record)`` (the pty is
+    closed, as a pulled cable).
+    """
+
+    kind: str
+    record: int
+    data: bytes = b""
+    index: int = 0
+    duration_s: float = 0.0
+
+    @classmethod
+    def garbage(cls, after_record: int, data: bytes) -> Fault:
+        return cls("garbage", after_record, data=bytes(data))
+
+    @classmethod
+    def drop_byte(cls, record: int, index: int = 1) -> Fault:
+        return cls("drop", record, index=index)
+
+    @classmethod
+    def stall(cls, after_record: int, duration_s: float) -> Fault:
+        return cls("stall", after_record, duration_s=duration_s)
+
+    @classmethod
+    def silence(cls, after_record: int) -> Fault:
+        return cls("silence", after_record)
+
+    @classmethod
+    def unplug(cls, after_record: int) -> Fault:
+        return cls("unplug", after_record)
+
+
+@dataclass
+class _Bird:
+    address: int
+    output_format: OutputFormat = OutputFormat.POSITION_ANGLES
+    hemisphere: Hemisphere = Hemisphere.FORWARD
+    asleep: bool = False
+
+
+@dataclass
+class Action:
+    """An instruction for the port layer: ``stall`` (seconds), ``silence`` or ``unplug``."""
+
+    kind: str
+    duration_s: float = 0.0
+
+
+@dataclass
+class FlockEmulator:
+    """The device: `receive` commands, `poll` for streamed output.
+
+    Parameters
+    ----------
+    source : SensorSource
+        One sensor per bird, in address order.
+    addresses : sequence of int, optional
+        FBB addresses of the birds (master first). A single standalone bird
+        (commands without an address prefix) if omitted.
+    measurement_rate_hz : float
+        Records per second per bird in stream mode.
+    model_id : str
+        Answer to EXAMINE VALUE model id, padded to 10 bytes.
+    faults : sequence of Fault
+    """
+
+    source: SensorSource
+    addresses: Sequence[int] | None = None
+    measurement_rate_hz: float = 50.0
+    model_id: str = "6DFOB"
+    software_revision: tuple[int, int] = (3, 67)
+    faults: Sequence[Fault] = ()
+    position_scaling: int = 0
+    group_mode: bool = False
+    unknown_commands: int = field(default=0, init=False)
+
+    def __post_init__(self) -> None:
+        addrs = (1,) if self.addresses is None else tuple(int(a) for a in self.addresses)
+        if not addrs or any(not 1 <= a <= MAX_FBB_ADDRESS for a in addrs):
+            raise ValueError(f"expected FBB addresses in 1..{MAX_FBB_ADDRESS}, got {addrs}")
+        if len(addrs) != self.source.n_sensors:
+            raise ValueError(f"{len(addrs)} bird(s) need a source with as many sensors, "
+                             f"got {self.source.n_sensors}")
+        self.birds = {a: _Bird(a) for a in addrs}
+        self.master = addrs[0]
+        self.standalone = self.addresses is None
+        self._inbox = b""
+        self._stream = False
+        self._stream_start_s = 0.0
+        self._stream_cycles = 0
+        self._script_start_s: float | None = None
+        self.records_sent = 0
+        self.silent = False
+        self._pending_faults = sorted(self.faults, key=lambda f: f.record)
+        self.error_code = 0
+
+    # -- clock and script ----------------------------------------------------
+
+    def _script_time(self, now_s: float) -> float:
+        if self._script_start_s is None:
+            self._script_start_s = now_s
+        return now_s - self._script_start_s
+
+    @property
+    def full_scale_inch(self) -> float:
+        return FULL_SCALE_INCH[self.position_scaling]
+
+    # -- records ---------------------------------------------------------------
+
+    def _records(self, t_script_s: float, addrs: Sequence[int]) -> list[bytes | Action]:
+        q, p = self.source.sample(t_script_s)
+        order = list(self.birds)
+        out: list[bytes | Action] = []
+        for a in addrs:
+            bird = self.birds[a]
+            if bird.asleep:
+                continue
+            i = order.index(a)
+            rec = encode_record(bird.output_format, quaternion_xyzw=q[i], position_m=p[i],
+                                full_scale_inch=self.full_scale_inch,
+                                address=a if self.group_mode else None)
+            out.extend(self._apply_faults(rec))
+        return out
+
+    def _apply_faults(self, rec: bytes) -> list[bytes | Action]:
+        k = self.records_sent
+        self.records_sent += 1
+        out: list[bytes | Action] = []
+        for f in [f for f in self._pending_faults if f.kind == "drop" and f.record == k]:
+            rec = rec[:f.index] + rec[f.index + 1:]
+        out.append(rec)
+        for f in [f for f in self._pending_faults if f.kind != "drop" and f.record == k]:
+            if f.kind == "garbage":
+                out.append(f.data)
+            elif f.kind == "silence":
+                self.silent = True
+                out.append(Action("silence"))
+            else:
+                out.append(Action(f.kind, f.duration_s))
+        self._pending_faults = [f for f in self._pending_faults if f.record > k]
+        return out
+
+    def poll(self, now_s: float) -> list[bytes | Action]:
+        """Stream output due by virtual time `now_s` (seconds)."""
+        if not self._stream or self.silent:
+            return []
+        out: list[bytes | Action] = []
+        period = 1.0 / self.measurement_rate_hz
+        while self._stream_start_s + self._stream_cycles * period <= now_s and not self.silent:
+            t = self._stream_start_s + self._stream_cycles * period
+            self._stream_cycles += 1
+            addrs = list(self.birds) if self.group_mode else [self._stream_bird]
+            out.extend(self._records(self._script_time(t), addrs))
+        return out
+
+    # -- commands ---------------------------------------------------------------
+
+    def _command_length(self, buf: bytes) -> int | None:
+        """Bytes the command at the start of `buf` needs, or None if unknowable yet."""
+        c = buf[0]
+        if 0xF1 <= c <= 0xF0 + MAX_FBB_ADDRESS:
+            if len(buf) < 2:
+                return None
+            rest = self._command_length(buf[1:])
+            return None if rest is None else 1 + rest
+        if c == Command.EXAMINE_VALUE[0]:
+            return 2
+        if c == Command.HEMISPHERE[0]:
+            return 3
+        if c == Command.CHANGE_VALUE[0]:
+            if len(buf) < 2:
+                return None
+            return 2 + CHANGE_DATA_BYTES.get(buf[1], 0)
+        return 1
+
+    def receive(self, data: bytes, now_s: float) -> list[bytes | Action]:
+        """Take command bytes at virtual time `now_s`; returns what the device sends back."""
+        self._inbox += bytes(data)
+        out: list[bytes | Action] = []
+        while self._inbox:
+            n = self._command_length(self._inbox)
+            if n is None or len(self._inbox) < n:
+                break
+            cmd, self._inbox = self._inbox[:n], self._inbox[n:]
+            if self.silent:
+                continue
+            out.extend(self._execute(cmd, now_s))
+        return out
+
+    def _execute(self, cmd: bytes, now_s: float) -> list[bytes | Action]:
+        address = self.master
+        if 0xF1 <= cmd[0] <= 0xF0 + MAX_FBB_ADDRESS:
+            address = cmd[0] - 0xF0
+            cmd = cmd[1:]
+            if self.standalone or address not in self.birds:
+                self.error_code = 1  # addressed a bird that is not on the bus
+                return []
+        bird = self.birds[address]
+        c = cmd[:1]
+        # Any command ends stream mode (the manual's advice: send POINT to stop).
+        if self._stream and c != Command.STREAM:
+            self._stream = False
+        if c == Command.POINT:
+            addrs = list(self.birds) if self.group_mode else [address]
+            return self._records(self._script_time(now_s), addrs)
+        if c == Command.STREAM:
+            self._stream = True
+            self._stream_bird = address
+            self._stream_start_s = now_s
+            self._stream_cycles = 0
+            return self.poll(now_s)
+        if c == Command.RUN:
+            for b in self.birds.values():
+                b.asleep = False
+            return []
+        if c == Command.SLEEP:
+            for b in self.birds.values():
+                b.asleep = True
+            return []
+        if c == Command.HEMISPHERE:
+            try:
+                bird.hemisphere = Hemisphere.from_bytes(cmd[1], cmd[2])
+            except ValueError:
+                self.error_code = 2
+            return []
+        if c == Command.EXAMINE_VALUE:
+            return [self._examine(bird, cmd[1])] if cmd[1] in EXAMINE_REPLY_BYTES else []
+        if c == Command.CHANGE_VALUE:
+            self._change(cmd[1], cmd[2:])
+            return []
+        try:
+            bird.output_format = OutputFormat.from_command(cmd[0])
+        except ValueError:
+            self.unknown_commands += 1
+            self.error_code = 3
+        return []
+
+    def _examine(self, bird: _Bird, parameter: int) -> bytes:
+        if parameter == Parameter.STATUS:
+            word = BirdStatus.build(output_format=bird.output_format,
+                                    stream=self._stream, sleeping=bird.asleep,
+                                    running=not bird.asleep, master=bird.address == self.master,
+                                    error=self.error_code != 0).word
+            return word.to_bytes(2, "little")
+        if parameter == Parameter.SOFTWARE_REVISION:
+            major, minor = self.software_revision
+            return bytes([major, minor])
+        if parameter == Parameter.POSITION_SCALING:
+            return self.position_scaling.to_bytes(2, "little")
+        if parameter == Parameter.MEASUREMENT_RATE:
+            return round(self.measurement_rate_hz * 256).to_bytes(2, "little")
+        if parameter == Parameter.ERROR_CODE:
+            code, self.error_code = self.error_code, 0
+            return bytes([code])
+        if parameter == Parameter.MODEL_ID:
+            return self.model_id.encode("ascii")[:10].ljust(10, b" ")
+        if parameter == Parameter.FBB_ADDRESS:
+            return bytes([bird.address])
+        if parameter == Parameter.HEMISPHERE:
+            return bytes(bird.hemisphere.value)
+        if parameter == Parameter.GROUP_MODE:
+            return bytes([int(self.group_mode)])
+        # FLOCK_STATUS: one byte per address 1..14; bit 7 accessible, bit 6 running,
+        # bit 5 has a sensor.
+        status = bytearray(14)
+        for a, b in self.birds.items():
+            status[a - 1] = 0x80 | (0 if b.asleep else 0x40) | 0x20
+        return bytes(status)
+
+    def _change(self, parameter: int, data: bytes) -> None:
+        value = int.from_bytes(data, "little")
+        if parameter == Parameter.POSITION_SCALING and value in FULL_SCALE_INCH:
+            self.position_scaling = value
+        elif parameter == Parameter.MEASUREMENT_RATE and value > 0:
+            self.measurement_rate_hz = value / 256.0
+        elif parameter == Parameter.GROUP_MODE and value in (0, 1):
+            self.group_mode = bool(value)
+        else:
+            self.error_code = 4
+
+
+class PtyEmulator:
+    """Serve a `FlockEmulator` on a pseudo-terminal from a background thread.
+
+    Use as a context manager; open `port` (a path such as ``/dev/pts/5``)
+    with the driver. The device's clock is ``speed`` times real time, so tests
+    record seconds of motion in a fraction of a second.
+
+    Parameters
+    ----------
+    emulator : FlockEmulator
+    speed : float
+        Virtual seconds per real second.
+    tick_s : float
+        Real seconds between checks for due stream output.
+    """
+
+    def __init__(
+        self, emulator: FlockEmulator, *, speed: float = 1.0, tick_s: float = 0.002
+    ) -> None:
+        if not speed > 0:
+            raise ValueError(f"expected a positive speed, got {speed!r}")
+        self.emulator = emulator
+        self.speed = float(speed)
+        self.tick_s = float(tick_s)
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        self.port = os.ttyname(self._slave)
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="flock-emulator", daemon=True)
+        self._t0 = time.monotonic()
+        self._backlog = b""
+        self._stall_until = 0.0
+        self.unplugged = False
+        self.error: BaseException | None = None
+
+    def now_s(self) -> float:
+        """The device's virtual clock."""
+        return (time.monotonic() - self._t0) * self.speed
+
+    def __enter__(self) -> PtyEmulator:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5)
+        for fd in (self._master, self._slave):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+    def _handle(self, items: list[bytes | Action]) -> None:
+        for item in items:
+            if isinstance(item, bytes):
+                self._backlog += item
+            elif item.kind == "stall":
+                # Whatever is queued so far goes out first; then the line holds.
+                self._flush(block=True)
+                self._stall_until = time.monotonic() + item.duration_s
+            elif item.kind == "unplug":
+                self._flush(block=True)
+                self._unplug()
+                return
+
+    def _unplug(self) -> None:
+        self.unplugged = True
+        with contextlib.suppress(OSError):
+            os.close(self._master)
+        self._stop.set()
+
+    def _flush(self, *, block: bool = False) -> None:
+        while self._backlog and not self.unplugged:
+            _, w, _ = select.select([], [self._master], [], 0.05 if block else 0)
+            if not w:
+                if block and not self._stop.is_set():
+                    continue
+                return
+            n = os.write(self._master, self._backlog[:4096])
+            self._backlog = self._backlog[n:]
+
+    def _run(self) -> None:
+        try:
+            while not self._stop.is_set():
+                r, _, _ = select.select([self._master], [], [], self.tick_s)
+                if r:
+                    data = os.read(self._master, 4096)
+                    self._handle(self.emulator.receive(data, self.now_s()))
+                if self.unplugged:
+                    return
+                if time.monotonic() < self._stall_until:
+                    continue
+                self._handle(self.emulator.poll(self.now_s()))
+                if not self.unplugged:
+                    self._flush()
+        except OSError as exc:  # the far end went away
+            if not self._stop.is_set():
+                self.error = exc
