@@ -1,0 +1,724 @@
+"""Biovision BVH read and write on numpy, and conversion to and from `Motion`.
+
+A BVH file has a HIERARCHY (joints with offsets, each with its own list of
+channels) and a MOTION block (one line of channel values per frame). This
+module keeps the file's content as a `Bvh` value (names, offsets, channel
+lists, End Sites, raw channel values in file units and degrees), and
+converts it:
+
+- `bvh_to_motion` -> (`Skeleton`, `Motion`): rotation channels become local
+  quaternions; the listed order is the intrinsic order, so channels
+  ``Zrotation Yrotation Xrotation`` give ``R = Rz(z) Ry(y) Rx(x)`` (scipy's
+  ``Rotation.from_euler("ZYX", [z, y, x])``). Root position channels are the
+  root's absolute position, so the motion's ``root_translation_m`` is
+  ``position - OFFSET``. End Sites may become joints named ``<parent>_end``.
+- `motion_to_bvh` -> `Bvh`, with a chosen Euler order per joint; a leaf
+  joint named ``<parent>_end`` whose rotation is always identity is written
+  as its parent's End Site, so the upper-body skeleton round-trips exactly.
+
+Nothing here imports a widget; parsing is a few numpy calls over the text.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial.transform import Rotation
+
+from . import quat
+from ._files import FileFormatError, write_text_atomic
+from .motion import Motion, Skeleton
+
+__all__ = [
+    "MIXAMO_TO_UPPER_BODY",
+    "Bvh",
+    "BvhJoint",
+    "bvh_to_motion",
+    "format_bvh",
+    "motion_to_bvh",
+    "parse_bvh",
+    "read_bvh",
+    "retarget",
+    "write_bvh",
+    "write_motion_bvh",
+]
+
+_ROT = ("Xrotation", "Yrotation", "Zrotation")
+_POS = ("Xposition", "Yposition", "Zposition")
+END_SUFFIX = "_end"
+
+
+def _readonly(a: NDArray) -> NDArray:
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True)
+class BvhJoint:
+    """One ROOT or JOINT of a BVH hierarchy.
+
+    Parameters
+    ----------
+    name : str
+    parent : int
+        Index of the parent joint, -1 for the root.
+    offset : array_like, shape (3,)
+        Offset from the parent, in file units.
+    channels : sequence of str
+        e.g. ``("Xposition", "Yposition", "Zposition", "Zrotation",
+        "Yrotation", "Xrotation")``; rotation channels in any order.
+    end_site : array_like, shape (3,), optional
+        The offset of this joint's End Site, if it has one.
+    """
+
+    name: str
+    parent: int
+    offset: NDArray[np.float64]
+    channels: tuple[str, ...]
+    end_site: NDArray[np.float64] | None = None
+
+    def __post_init__(self) -> None:
+        off = np.array(self.offset, dtype=np.float64)
+        if off.shape != (3,) or not np.all(np.isfinite(off)):
+            raise ValueError(
+                f"joint {self.name!r}: expected a finite offset of shape (3,), got {off}"
+            )
+        chans = tuple(self.channels)
+        bad = [c for c in chans if c not in _ROT + _POS]
+        if bad:
+            raise ValueError(
+                f"joint {self.name!r}: unknown channels {bad}; expected X/Y/Z + position/rotation"
+            )
+        if len(set(chans)) != len(chans):
+            raise ValueError(f"joint {self.name!r}: repeated channels in {list(chans)}")
+        end = None
+        if self.end_site is not None:
+            end = np.array(self.end_site, dtype=np.float64)
+            if end.shape != (3,) or not np.all(np.isfinite(end)):
+                raise ValueError(f"joint {self.name!r}: expected an End Site of shape (3,)")
+            end = _readonly(end)
+        object.__setattr__(self, "offset", _readonly(off))
+        object.__setattr__(self, "channels", chans)
+        object.__setattr__(self, "end_site", end)
+
+    @property
+    def rotation_order(self) -> str:
+        """The rotation channels' axes in listed order, e.g. ``"ZYX"`` (``""`` if none)."""
+        return "".join(c[0] for c in self.channels if c in _ROT)
+
+
+@dataclass(frozen=True)
+class Bvh:
+    """The content of a BVH file.
+
+    Parameters
+    ----------
+    joints : sequence of BvhJoint
+        Parents before children, root first, in file order.
+    frame_time_s : float
+    values : array_like, shape (frames, channels)
+        Channel values in file order (joint by joint, each joint's channels
+        as listed); positions in file units, angles in degrees.
+    """
+
+    joints: tuple[BvhJoint, ...]
+    frame_time_s: float
+    values: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        joints = tuple(self.joints)
+        if not joints:
+            raise ValueError("a BVH needs at least one joint")
+        names = [j.name for j in joints]
+        if len(set(names)) != len(names):
+            dup = sorted({n for n in names if names.count(n) > 1})
+            raise ValueError(f"joint names must be unique; repeated: {dup}")
+        if joints[0].parent != -1 or any(not 0 <= j.parent < i for i, j in enumerate(joints) if i):
+            raise ValueError("joints must list the root first and each parent before its children")
+        ft = float(self.frame_time_s)
+        if not math.isfinite(ft) or ft <= 0:
+            raise ValueError(f"expected a positive frame_time_s, got {self.frame_time_s!r}")
+        vals = np.array(self.values, dtype=np.float64)
+        n_ch = sum(len(j.channels) for j in joints)
+        if vals.ndim != 2 or vals.shape[1] != n_ch:
+            raise ValueError(f"expected values of shape (frames, {n_ch}), got {vals.shape}")
+        if not np.all(np.isfinite(vals)):
+            raise ValueError("channel values contain NaN or inf")
+        object.__setattr__(self, "joints", joints)
+        object.__setattr__(self, "frame_time_s", ft)
+        object.__setattr__(self, "values", _readonly(vals))
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.values.shape[0])
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    def channel_slices(self) -> list[slice]:
+        """Each joint's columns in `values`."""
+        out, start = [], 0
+        for j in self.joints:
+            out.append(slice(start, start + len(j.channels)))
+            start += len(j.channels)
+        return out
+
+    def joint_values(self, name: str) -> dict[str, NDArray[np.float64]]:
+        """One joint's channels by name, e.g. ``{"Zrotation": (frames,), ...}``."""
+        i = self.joint_names.index(name) if name in self.joint_names else None
+        if i is None:
+            raise KeyError(f"no joint named {name!r}; joints are {list(self.joint_names)}")
+        cols = self.values[:, self.channel_slices()[i]]
+        return {c: cols[:, k] for k, c in enumerate(self.joints[i].channels)}
+
+
+# -- parsing -------------------------------------------------------------------
+
+
+class _Lines:
+    """The hierarchy's lines as token lists, with line numbers for errors."""
+
+    def __init__(self, lines: list[str], source: str) -> None:
+        self.lines = lines
+        self.i = 0
+        self.source = source
+
+    def next(self, expected: str) -> list[str]:
+        while self.i < len(self.lines):
+            tokens = self.lines[self.i].split()
+            self.i += 1
+            if tokens:
+                return tokens
+        raise FileFormatError(self.source, f"file ends early: expected {expected}")
+
+    def fail(self, problem: str) -> FileFormatError:
+        return FileFormatError(self.source, f"line {self.i}: {problem}")
+
+
+def _floats(lines: _Lines, tokens: list[str], n: int, what: str) -> list[float]:
+    if len(tokens) != n:
+        raise lines.fail(f"expected {what} with {n} numbers, got {' '.join(tokens)!r}")
+    try:
+        return [float(t) for t in tokens]
+    except ValueError:
+        raise lines.fail(f"expected {what} with {n} numbers, got {' '.join(tokens)!r}") from None
+
+
+def _parse_joint(lines: _Lines, name: str, parent: int, joints: list[BvhJoint]) -> None:
+    tokens = lines.next("'{'")
+    if tokens != ["{"]:
+        raise lines.fail(f"expected '{{' after joint {name!r}, got {' '.join(tokens)!r}")
+    tokens = lines.next("OFFSET")
+    if tokens[0] != "OFFSET":
+        raise lines.fail(f"expected OFFSET for joint {name!r}, got {' '.join(tokens)!r}")
+    offset = _floats(lines, tokens[1:], 3, "OFFSET")
+    tokens = lines.next("CHANNELS")
+    if tokens[0] != "CHANNELS" or len(tokens) < 2:
+        raise lines.fail(f"expected CHANNELS for joint {name!r}, got {' '.join(tokens)!r}")
+    try:
+        n = int(tokens[1])
+    except ValueError:
+        raise lines.fail(f"expected a channel count, got {tokens[1]!r}") from None
+    channels = tokens[2:]
+    if len(channels) != n:
+        raise lines.fail(f"CHANNELS says {n} channels but lists {len(channels)}: {channels}")
+    index = len(joints)
+    try:
+        joints.append(BvhJoint(name, parent, offset, tuple(channels)))
+    except ValueError as exc:
+        raise lines.fail(str(exc)) from None
+    end_site = None
+    while True:
+        tokens = lines.next("JOINT, End Site or '}'")
+        if tokens == ["}"]:
+            break
+        if tokens[0] == "JOINT":
+            child = _joint_name(lines, tokens)
+            _parse_joint(lines, child, index, joints)
+        elif tokens[:2] == ["End", "Site"]:
+            if lines.next("'{'") != ["{"]:
+                raise lines.fail("expected '{' after End Site")
+            tokens = lines.next("OFFSET")
+            if tokens[0] != "OFFSET":
+                raise lines.fail(f"expected the End Site's OFFSET, got {' '.join(tokens)!r}")
+            end_site = _floats(lines, tokens[1:], 3, "OFFSET")
+            if lines.next("'}'") != ["}"]:
+                raise lines.fail("expected '}' closing End Site")
+        else:
+            raise lines.fail(f"expected JOINT, End Site or '}}', got {' '.join(tokens)!r}")
+    if end_site is not None:
+        j = joints[index]
+        joints[index] = BvhJoint(j.name, j.parent, j.offset, j.channels, end_site)
+
+
+def _joint_name(lines: _Lines, tokens: list[str]) -> str:
+    name = " ".join(tokens[1:])
+    if not name:
+        raise lines.fail(f"{tokens[0]} without a name")
+    return name
+
+
+def parse_bvh(text: str, *, source: str | os.PathLike = "<string>") -> Bvh:
+    """Parse BVH text.
+
+    Parameters
+    ----------
+    text : str
+    source : str or path-like
+        Named in error messages.
+
+    Raises
+    ------
+    FileFormatError
+        Naming the source, the line and what was expected.
+    """
+    src = os.fspath(source)
+    head, sep, motion = text.partition("MOTION")
+    if not sep:
+        raise FileFormatError(src, "no MOTION section")
+    lines = _Lines(head.splitlines(), src)
+    if lines.next("HIERARCHY") != ["HIERARCHY"]:
+        raise lines.fail("expected HIERARCHY at the start")
+    tokens = lines.next("ROOT")
+    if tokens[0] != "ROOT":
+        raise lines.fail(f"expected ROOT, got {' '.join(tokens)!r}")
+    joints: list[BvhJoint] = []
+    _parse_joint(lines, _joint_name(lines, tokens), -1, joints)
+    rest = lines.lines[lines.i :]
+    if any(line.strip() for line in rest):
+        raise FileFormatError(src, "text after the root joint's closing '}' before MOTION")
+    base = len(head.splitlines())
+
+    mlines = motion.splitlines()
+    header: dict[str, str] = {}
+    k = 1  # mlines[0] is what followed "MOTION" on its line
+    while len(header) < 2 and k < len(mlines):
+        line = mlines[k].strip()
+        k += 1
+        if not line:
+            continue
+        key, colon, val = line.partition(":")
+        if not colon or key.strip() not in ("Frames", "Frame Time"):
+            raise FileFormatError(
+                src, f"line {base + k}: expected 'Frames:' and 'Frame Time:', got {line!r}"
+            )
+        header[key.strip()] = val.strip()
+    if len(header) < 2:
+        raise FileFormatError(src, "the MOTION section lacks 'Frames:' or 'Frame Time:'")
+    try:
+        n_frames = int(header["Frames"])
+        frame_time = float(header["Frame Time"])
+    except ValueError:
+        raise FileFormatError(
+            src, f"expected an integer frame count and a frame time, got {header}"
+        ) from None
+    if n_frames < 0 or not frame_time > 0:
+        raise FileFormatError(
+            src, f"expected Frames >= 0 and Frame Time > 0, got {n_frames} and {frame_time}"
+        )
+    n_ch = sum(len(j.channels) for j in joints)
+    rows = [line for line in mlines[k:] if line.strip()]
+    if len(rows) != n_frames:
+        raise FileFormatError(src, f"'Frames: {n_frames}' but {len(rows)} lines of values follow")
+    flat = " ".join(rows).split()
+    if len(flat) != n_frames * n_ch:
+        counts = [len(r.split()) for r in rows]
+        bad = next((i for i, c in enumerate(counts) if c != n_ch), 0)
+        raise FileFormatError(
+            src, f"frame {bad} has {counts[bad]} values; the hierarchy has {n_ch} channels"
+        )
+    try:
+        values = np.array(flat, dtype=np.float64).reshape(n_frames, n_ch)
+    except ValueError as exc:
+        raise FileFormatError(src, f"a channel value is not a number ({exc})") from None
+    if not np.all(np.isfinite(values)):
+        raise FileFormatError(src, "channel values contain NaN or inf")
+    return Bvh(tuple(joints), frame_time, values)
+
+
+def read_bvh(path: str | os.PathLike) -> Bvh:
+    """Read a BVH file; errors name the file and line."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError:
+        text = p.read_text(encoding="latin-1")
+    return parse_bvh(text, source=p)
+
+
+# -- writing -------------------------------------------------------------------
+
+
+def _num(x: float) -> str:
+    # 10 significant digits: degrees to ~1e-7, far inside the 1e-6 rad budget.
+    s = f"{x:.10g}"
+    return "0" if s == "-0" else s
+
+
+def format_bvh(bvh: Bvh) -> str:
+    """BVH text of a `Bvh` (tabs for indentation, one line per frame)."""
+    out = ["HIERARCHY"]
+    children: dict[int, list[int]] = {i: [] for i in range(len(bvh.joints))}
+    for i, j in enumerate(bvh.joints[1:], start=1):
+        children[j.parent].append(i)
+
+    def emit(i: int, depth: int) -> None:
+        j = bvh.joints[i]
+        pad = "\t" * depth
+        out.append(f"{pad}{'ROOT' if i == 0 else 'JOINT'} {j.name}")
+        out.append(f"{pad}{{")
+        out.append(f"{pad}\tOFFSET {' '.join(_num(c) for c in j.offset)}")
+        out.append(f"{pad}\tCHANNELS {len(j.channels)} {' '.join(j.channels)}".rstrip())
+        for c in children[i]:
+            emit(c, depth + 1)
+        if j.end_site is not None:
+            out.append(f"{pad}\tEnd Site")
+            out.append(f"{pad}\t{{")
+            out.append(f"{pad}\t\tOFFSET {' '.join(_num(c) for c in j.end_site)}")
+            out.append(f"{pad}\t}}")
+        out.append(f"{pad}}}")
+
+    emit(0, 0)
+    out.append("MOTION")
+    out.append(f"Frames: {bvh.n_frames}")
+    out.append(f"Frame Time: {_num(bvh.frame_time_s)}")
+    out.extend(" ".join(_num(v) for v in row) for row in bvh.values.tolist())
+    return "\n".join(out) + "\n"
+
+
+def write_bvh(path: str | os.PathLike, bvh: Bvh) -> Path:
+    """Write a `Bvh` atomically; returns the path."""
+    return write_text_atomic(path, format_bvh(bvh))
+
+
+# -- conversion ----------------------------------------------------------------
+
+
+def bvh_to_motion(
+    bvh: Bvh, *, metres_per_unit: float, end_sites: str = "joints"
+) -> tuple[Skeleton, Motion]:
+    """Convert BVH content to a `Skeleton` and a `Motion`.
+
+    Parameters
+    ----------
+    bvh : Bvh
+    metres_per_unit : float
+        The file's length unit in metres: 0.01 for centimetres (Mixamo),
+        1.0 for metres. Required, because files do not say.
+    end_sites : {"joints", "drop"}
+        ``"joints"`` turns each End Site with a non-zero offset into a joint
+        named ``<parent>_end`` with identity rotation; ``"drop"`` leaves
+        them out.
+
+    Returns
+    -------
+    skeleton : Skeleton
+        Offsets in metres; the root's offset is the file's root OFFSET.
+    motion : Motion
+        Local rotations (frames, joints, 4); ``root_translation_m`` (root
+        position channels minus the root OFFSET) when the root has position
+        channels, else None.
+
+    Raises
+    ------
+    ValueError
+        For a BVH without frames, or with position channels on a joint other
+        than the root (a `Motion` only translates its root).
+    """
+    if end_sites not in ("joints", "drop"):
+        raise ValueError(f"end_sites must be 'joints' or 'drop', got {end_sites!r}")
+    scale = float(metres_per_unit)
+    if not math.isfinite(scale) or scale <= 0:
+        raise ValueError(f"expected a positive metres_per_unit, got {metres_per_unit!r}")
+    if bvh.n_frames < 1:
+        raise ValueError("the BVH has no frames; a Motion needs at least one")
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[NDArray] = []
+    rotations: list[NDArray] = []
+    translation = None
+    identity = quat.identity((bvh.n_frames,))
+    for i, (joint, cols) in enumerate(zip(bvh.joints, bvh.channel_slices(), strict=True)):
+        vals = bvh.values[:, cols]
+        pos_ch = [c for c in joint.channels if c in _POS]
+        if pos_ch and i != 0:
+            raise ValueError(
+                f"joint {joint.name!r} has position channels {pos_ch}; only the root may "
+                "translate in a Motion"
+            )
+        order = joint.rotation_order
+        if order:
+            angles = vals[:, [joint.channels.index(f"{a}rotation") for a in order]]
+            rot = Rotation.from_euler(order, angles, degrees=True).as_quat()
+        else:
+            rot = identity
+        if pos_ch:
+            pos = np.zeros((bvh.n_frames, 3))
+            for c in pos_ch:
+                pos[:, "XYZ".index(c[0])] = vals[:, joint.channels.index(c)]
+            translation = (pos - joint.offset) * scale
+        names.append(joint.name)
+        parents.append(-1 if i == 0 else names.index(bvh.joints[joint.parent].name))
+        offsets.append(joint.offset * scale)
+        rotations.append(rot)
+    if end_sites == "joints":
+        for i, joint in enumerate(bvh.joints):
+            # A zero End Site adds no bone (Mixamo closes every *_End joint
+            # with one; so does `motion_to_bvh` for rotating leaves).
+            if joint.end_site is not None and np.any(joint.end_site != 0.0):
+                names.append(joint.name + END_SUFFIX)
+                parents.append(i)
+                offsets.append(joint.end_site * scale)
+                rotations.append(identity)
+    order_idx = _parents_first(parents)
+    remap = {old: new for new, old in enumerate(order_idx)}
+    skeleton = Skeleton(
+        tuple(names[k] for k in order_idx),
+        tuple(-1 if parents[k] < 0 else remap[parents[k]] for k in order_idx),
+        np.array([offsets[k] for k in order_idx]),
+    )
+    rot = np.stack([rotations[k] for k in order_idx], axis=1)
+    return skeleton, Motion(skeleton.joint_names, rot, bvh.frame_time_s, translation)
+
+
+def _parents_first(parents: list[int]) -> list[int]:
+    """Depth-first order (children after their parent, as in the file)."""
+    children: dict[int, list[int]] = {i: [] for i in range(len(parents))}
+    for i, p in enumerate(parents):
+        if p >= 0:
+            children[p].append(i)
+    order: list[int] = []
+    stack = [0]
+    while stack:
+        i = stack.pop()
+        order.append(i)
+        stack.extend(reversed(children[i]))
+    return order
+
+
+def motion_to_bvh(
+    skeleton: Skeleton,
+    motion: Motion,
+    *,
+    metres_per_unit: float = 1.0,
+    rotation_order: str | Mapping[str, str] = "ZYX",
+    end_sites: bool = True,
+) -> Bvh:
+    """Convert a `Motion` on a `Skeleton` to BVH content.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    motion : Motion
+        Same joint names, in the same order, as `skeleton`.
+    metres_per_unit : float
+        Length unit of the file in metres (1.0: metres, what Blender's
+        importer expects at scale 1; 0.01: centimetres).
+    rotation_order : str or mapping of joint name to str
+        Euler order of each joint's rotation channels, any permutation of
+        ``"XYZ"`` (intrinsic, as listed in the file); default ``"ZYX"``.
+    end_sites : bool
+        Write each leaf joint named ``<parent>_end`` whose rotation is
+        identity in every frame as its parent's End Site. Other leaves get an
+        End Site at zero offset.
+
+    Returns
+    -------
+    Bvh
+        The root has six channels (absolute position, then rotation); other
+        joints three. Angles are unwrapped frame to frame so no channel jumps
+        by 360 degrees.
+    """
+    if motion.joint_names != skeleton.joint_names:
+        raise ValueError(
+            f"the motion's joints {list(motion.joint_names)} are not the skeleton's "
+            f"{list(skeleton.joint_names)}"
+        )
+    scale = float(metres_per_unit)
+    if not math.isfinite(scale) or scale <= 0:
+        raise ValueError(f"expected a positive metres_per_unit, got {metres_per_unit!r}")
+    orders = {}
+    for name in skeleton.joint_names:
+        order = (
+            rotation_order if isinstance(rotation_order, str) else rotation_order.get(name, "ZYX")
+        )
+        if sorted(order) != ["X", "Y", "Z"]:
+            raise ValueError(
+                f"rotation order for joint {name!r} must be a permutation of 'XYZ', got {order!r}"
+            )
+        orders[name] = order
+    n = skeleton.n_joints
+    children = {j: skeleton.children(j) for j in range(n)}
+    as_end: set[int] = set()
+    if end_sites:
+        for j in range(1, n):
+            p = skeleton.parents[j]
+            if (
+                not children[j]
+                and skeleton.joint_names[j] == skeleton.joint_names[p] + END_SUFFIX
+                and np.allclose(np.abs(motion.rotations[:, j, 3]), 1.0, rtol=0, atol=1e-12)
+            ):
+                as_end.add(j)
+    joints: list[BvhJoint] = []
+    columns: list[NDArray] = []
+    index_of: dict[int, int] = {}
+    for j in range(n):
+        if j in as_end:
+            continue
+        name = skeleton.joint_names[j]
+        order = orders[name]
+        end = next((skeleton.offsets_m[c] / scale for c in children[j] if c in as_end), None)
+        if end is None and not any(c not in as_end for c in children[j]):
+            end = np.zeros(3)
+        rot_channels = tuple(f"{a}rotation" for a in order)
+        with warnings.catch_warnings():
+            # Gimbal lock only makes the angles non-unique; the rotation and
+            # so the round trip are unaffected.
+            warnings.simplefilter("ignore", UserWarning)
+            angles = Rotation.from_quat(motion.rotations[:, j]).as_euler(order, degrees=True)
+        angles = _continuous_euler(angles)
+        if j == 0:
+            trans = (
+                np.zeros((motion.n_frames, 3))
+                if motion.root_translation_m is None
+                else motion.root_translation_m
+            )
+            pos = (skeleton.offsets_m[0] + trans) / scale
+            channels = _POS + rot_channels
+            columns.append(np.concatenate([pos, angles], axis=1))
+        else:
+            channels = rot_channels
+            columns.append(angles)
+        parent = -1 if j == 0 else index_of[skeleton.parents[j]]
+        index_of[j] = len(joints)
+        joints.append(BvhJoint(name, parent, skeleton.offsets_m[j] / scale, channels, end))
+    return Bvh(tuple(joints), motion.frame_time_s, np.concatenate(columns, axis=1))
+
+
+def _continuous_euler(angles_deg: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Per frame, the Euler triple nearest the previous frame's.
+
+    Three-axis (Tait-Bryan) angles have two solutions, ``(a, b, c)`` and
+    ``(a + 180, 180 - b, c + 180)``, each up to full turns; scipy returns the
+    one with ``|b| <= 90``, which jumps when a rotation passes ``|b| = 90``.
+    Choosing the nearest keeps animation curves smooth for Blender.
+    """
+    out = np.array(angles_deg, dtype=np.float64)
+    alt = out + np.array([180.0, 0.0, 180.0])
+    alt[:, 1] = 180.0 - out[:, 1]
+    for f in range(1, len(out)):
+        prev = out[f - 1]
+        best, best_d = out[f], np.inf
+        for cand in (out[f], alt[f]):
+            c = cand + 360.0 * np.round((prev - cand) / 360.0)
+            d = float(np.abs(c - prev).sum())
+            if d < best_d:
+                best, best_d = c, d
+        out[f] = best
+    return out
+
+
+def write_motion_bvh(
+    path: str | os.PathLike,
+    skeleton: Skeleton,
+    motion: Motion,
+    *,
+    metres_per_unit: float = 1.0,
+    rotation_order: str | Mapping[str, str] = "ZYX",
+) -> Path:
+    """Export a motion (a synthesized gesture, say) as a BVH file for Blender.
+
+    See `motion_to_bvh` for the options. Blender: File > Import > Motion
+    Capture (.bvh), scale 1.0 for the default metres, forward +Z, up +Y.
+    """
+    bvh = motion_to_bvh(
+        skeleton, motion, metres_per_unit=metres_per_unit, rotation_order=rotation_order
+    )
+    return write_bvh(path, bvh)
+
+
+# -- retargeting ---------------------------------------------------------------
+
+#: Upper-body joint -> Mixamo joint, for `retarget` from a Mixamo clip.
+MIXAMO_TO_UPPER_BODY: Mapping[str, str] = {
+    "hips": "mixamorig:Hips",
+    "spine": "mixamorig:Spine",
+    "chest": "mixamorig:Spine2",
+    "neck": "mixamorig:Neck",
+    "head": "mixamorig:Head",
+    "left_clavicle": "mixamorig:LeftShoulder",
+    "left_upper_arm": "mixamorig:LeftArm",
+    "left_forearm": "mixamorig:LeftForeArm",
+    "left_hand": "mixamorig:LeftHand",
+    "right_clavicle": "mixamorig:RightShoulder",
+    "right_upper_arm": "mixamorig:RightArm",
+    "right_forearm": "mixamorig:RightForeArm",
+    "right_hand": "mixamorig:RightHand",
+}
+
+
+def retarget(
+    motion: Motion,
+    source: Skeleton,
+    target: Skeleton,
+    joint_map: Mapping[str, str],
+    *,
+    keep_root_translation: bool = False,
+    target_metres_per_source_metre: float = 1.0,
+) -> Motion:
+    """Move a motion onto another skeleton by matching joints' world rotations.
+
+    Both skeletons must share the rest convention of identity local
+    rotations with bones in the same world directions (a T-pose facing +z,
+    as Mixamo clips and `upper_body_skeleton` are). Each mapped target joint
+    takes its source joint's world rotation; unmapped target joints keep
+    their parent's world rotation (identity local rotation). Source joints
+    between two mapped ones (Mixamo's Spine1, say) are composed in.
+
+    Parameters
+    ----------
+    motion : Motion
+        On `source`.
+    source, target : Skeleton
+    joint_map : mapping of target joint name to source joint name
+    keep_root_translation : bool
+        Carry the source's root translation over, scaled by
+        `target_metres_per_source_metre`; otherwise the result has none.
+
+    Returns
+    -------
+    Motion
+        On `target`, same frame time.
+    """
+    if motion.joint_names != source.joint_names:
+        raise ValueError("the motion's joints are not the source skeleton's")
+    bad_t = [t for t in joint_map if t not in target.joint_names]
+    bad_s = [s for s in joint_map.values() if s not in source.joint_names]
+    if bad_t or bad_s:
+        raise ValueError(f"joint_map names unknown target joints {bad_t} or source joints {bad_s}")
+    src_world = source.global_rotations(motion.rotations)
+    world = np.empty((motion.n_frames, target.n_joints, 4))
+    local = np.empty_like(world)
+    for j, name in enumerate(target.joint_names):
+        p = target.parents[j]
+        if name in joint_map:
+            world[:, j] = src_world[:, source.index(joint_map[name])]
+        else:
+            world[:, j] = world[:, p] if p >= 0 else quat.identity((motion.n_frames,))
+        local[:, j] = (
+            world[:, j] if p < 0 else quat.multiply(quat.conjugate(world[:, p]), world[:, j])
+        )
+    trans = None
+    if keep_root_translation and motion.root_translation_m is not None:
+        trans = motion.root_translation_m * float(target_metres_per_source_metre)
+    return Motion(
+        target.joint_names, quat.make_continuous(local, axis=0), motion.frame_time_s, trans
+    )

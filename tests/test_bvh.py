@@ -1,0 +1,378 @@
+"""BVH read/write, conversion to and from Motion, the Mixamo clip, export."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from gesturelab import PrototypeSet, Synthesizer, quat
+from gesturelab._files import FileFormatError
+from gesturelab.bvh import (
+    MIXAMO_TO_UPPER_BODY,
+    Bvh,
+    BvhJoint,
+    bvh_to_motion,
+    format_bvh,
+    motion_to_bvh,
+    parse_bvh,
+    read_bvh,
+    retarget,
+    write_bvh,
+    write_motion_bvh,
+)
+from gesturelab.data import load_gesture, load_library
+from gesturelab.motion import Motion, Skeleton
+from gesturelab.skeleton import upper_body_skeleton
+
+SMALL = """HIERARCHY
+ROOT Pelvis
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Arm
+  {
+    OFFSET 0 10 0
+    CHANNELS 3 Xrotation Yrotation Zrotation
+    End Site
+    {
+      OFFSET 5 0 0
+    }
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.04
+1 2 3 0 0 0 0 0 0
+0 100 0 90 0 0 90 0 0
+"""
+
+MIXAMO = "datasets/bvh/mixamo_freebvh.bvh"
+
+
+def euler_positions_m(bvh: Bvh, *, metres_per_unit: float) -> np.ndarray:
+    """Joint positions straight from the channels: one elementary rotation
+    matrix per channel, chained in listed order. Independent of quaternions,
+    of `bvh_to_motion` and of `Skeleton.positions_m`."""
+    n_f = bvh.n_frames
+    mats = np.empty((n_f, len(bvh.joints), 3, 3))
+    pos = np.empty((n_f, len(bvh.joints), 3))
+    for i, (joint, cols) in enumerate(zip(bvh.joints, bvh.channel_slices(), strict=True)):
+        vals = bvh.values[:, cols]
+        m = np.broadcast_to(np.eye(3), (n_f, 3, 3)).copy()
+        local = np.broadcast_to(joint.offset, (n_f, 3)).copy()
+        for k, c in enumerate(joint.channels):
+            if c.endswith("rotation"):
+                r = Rotation.from_euler(c[0].lower(), vals[:, k, None], degrees=True)
+                m = m @ r.as_matrix()
+            else:
+                local[:, "XYZ".index(c[0])] = vals[:, k]
+        if i == 0:
+            mats[:, 0], pos[:, 0] = m, local
+        else:
+            mats[:, i] = mats[:, joint.parent] @ m
+            pos[:, i] = pos[:, joint.parent] + np.einsum("fij,fj->fi", mats[:, joint.parent], local)
+    return pos * metres_per_unit
+
+
+# -- parsing and hand-computed values -----------------------------------------
+
+
+def test_small_file_parses_hierarchy_channels_and_frames():
+    bvh = parse_bvh(SMALL)
+    assert bvh.joint_names == ("Pelvis", "Arm")
+    assert bvh.joints[0].rotation_order == "ZXY"
+    assert bvh.joints[1].rotation_order == "XYZ"
+    assert bvh.joints[1].parent == 0
+    np.testing.assert_array_equal(bvh.joints[1].offset, [0, 10, 0])
+    np.testing.assert_array_equal(bvh.joints[1].end_site, [5, 0, 0])
+    assert bvh.joints[0].end_site is None
+    assert bvh.frame_time_s == 0.04
+    assert bvh.values.shape == (2, 9)
+    np.testing.assert_array_equal(bvh.joint_values("Pelvis")["Zrotation"], [0, 90])
+
+
+def test_conversion_matches_hand_computed_rotations_and_positions():
+    skel, motion = bvh_to_motion(parse_bvh(SMALL), metres_per_unit=0.01)
+    assert skel.joint_names == ("Pelvis", "Arm", "Arm_end")
+    np.testing.assert_allclose(skel.offsets_m, [[0, 0, 0], [0, 0.1, 0], [0.05, 0, 0]])
+    s = np.sqrt(0.5)
+    # Frame 1: root Rz(90); arm Rx(90).
+    np.testing.assert_allclose(motion.rotations[1, 0], [0, 0, s, s], atol=1e-12)
+    np.testing.assert_allclose(motion.rotations[1, 1], [s, 0, 0, s], atol=1e-12)
+    np.testing.assert_allclose(motion.rotations[:, 2], [[0, 0, 0, 1]] * 2)
+    np.testing.assert_allclose(motion.root_translation_m, [[0.01, 0.02, 0.03], [0, 1, 0]])
+    pos = skel.positions_m(motion.rotations, motion.root_translation_m)
+    # Rz(90) takes the arm's offset (0, 0.1, 0) to (-0.1, 0, 0); the End Site
+    # (0.05, 0, 0) is turned by Rz(90) Rx(90): x -> y.
+    np.testing.assert_allclose(pos[1, 1], [-0.1, 1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(pos[1, 2], [-0.1, 1.05, 0.0], atol=1e-12)
+    assert motion.frame_time_s == 0.04
+
+
+def test_listed_channel_order_is_the_intrinsic_order():
+    text = SMALL.replace("0 100 0 90 0 0 90 0 0", "0 0 0 30 40 50 0 0 0")
+    _, motion = bvh_to_motion(parse_bvh(text), metres_per_unit=1.0)
+    # Zrotation Xrotation Yrotation: R = Rz(30) Rx(40) Ry(50), built here
+    # from single-axis rotations.
+    expected = (
+        Rotation.from_euler("z", 30, degrees=True)
+        * Rotation.from_euler("x", 40, degrees=True)
+        * Rotation.from_euler("y", 50, degrees=True)
+    )
+    assert quat.angle_between(motion.rotations[1, 0], expected.as_quat()) < 1e-12
+
+
+def test_end_sites_can_be_dropped():
+    skel, motion = bvh_to_motion(parse_bvh(SMALL), metres_per_unit=1.0, end_sites="drop")
+    assert skel.joint_names == ("Pelvis", "Arm")
+    assert motion.rotations.shape == (2, 2, 4)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("MOTION", "MOTON", r"no MOTION section"),
+        ("CHANNELS 3 Xrotation", "CHANNELS 2 Xrotation", r"CHANNELS says 2 channels but lists 3"),
+        ("Yrotation Zrotation", "Yrotation Wrotation", r"unknown channels \['Wrotation'\]"),
+        (
+            "OFFSET 0 10 0",
+            "OFFSET 0 ten 0",
+            r"line 8: expected OFFSET with 3 numbers, got .0 ten 0.",
+        ),
+        ("Frames: 2", "Frames: 3", r"'Frames: 3' but 2 lines of values follow"),
+        (
+            "0 100 0 90 0 0 90 0 0",
+            "0 100 0 90 0 0 90 0",
+            r"frame 1 has 8 values; the hierarchy has 9",
+        ),
+        ("1 2 3 0", "1 2 x 0", r"a channel value is not a number"),
+        ("Frame Time: 0.04", "Frame Time: 0", r"Frame Time > 0"),
+        ("ROOT Pelvis", "JOINT Pelvis", r"expected ROOT"),
+        ("    OFFSET 5 0 0\n", "", r"expected the End Site's OFFSET"),
+    ],
+)
+def test_malformed_files_name_the_file_and_the_problem(tmp_path, old, new, message):
+    assert old in SMALL
+    path = tmp_path / "bad.bvh"
+    path.write_text(SMALL.replace(old, new, 1))
+    with pytest.raises(FileFormatError, match=message) as info:
+        read_bvh(path)
+    assert str(path) in str(info.value)
+
+
+def test_truncated_file_says_it_ends_early():
+    with pytest.raises(FileFormatError, match="file ends early"):
+        parse_bvh(SMALL.split("End Site")[0] + "MOTION\n")
+
+
+def test_conversion_rejects_bad_options_and_translating_children():
+    bvh = parse_bvh(SMALL)
+    with pytest.raises(ValueError, match="metres_per_unit"):
+        bvh_to_motion(bvh, metres_per_unit=0)
+    with pytest.raises(ValueError, match="end_sites must be"):
+        bvh_to_motion(bvh, metres_per_unit=1.0, end_sites="keep")
+    moving = (
+        SMALL.replace("CHANNELS 3 Xrotation", "CHANNELS 4 Xposition Xrotation")
+        .replace("0 0 0 0 0 0\n", "0 0 0 0 0 0 0\n")
+        .replace("90 0 0 90 0 0\n", "90 0 0 0 90 0 0\n")
+    )
+    with pytest.raises(ValueError, match=r"joint 'Arm' has position channels \['Xposition'\]"):
+        bvh_to_motion(parse_bvh(moving), metres_per_unit=1.0)
+
+
+def test_bvh_value_objects_validate():
+    with pytest.raises(ValueError, match=r"expected values of shape \(frames, 3\)"):
+        Bvh(
+            (BvhJoint("a", -1, [0, 0, 0], ("Xrotation", "Yrotation", "Zrotation")),),
+            0.1,
+            np.zeros((2, 4)),
+        )
+    with pytest.raises(ValueError, match="repeated channels"):
+        BvhJoint("a", -1, [0, 0, 0], ("Xrotation", "Xrotation"))
+    skel = upper_body_skeleton()
+    motion = load_gesture("nod")[(0, 0, 0)]
+    with pytest.raises(ValueError, match="permutation of 'XYZ'"):
+        motion_to_bvh(skel, motion, rotation_order="XXZ")
+
+
+# -- round trips --------------------------------------------------------------
+
+
+def test_shipped_library_round_trips_through_bvh_to_1e6_rad(tmp_path):
+    lib = load_library()
+    orders = ["ZYX", "XYZ", "YZX", "ZXY", "XZY", "YXZ"]
+    for g in lib:
+        for k, v in enumerate(g.vertices):
+            order = {n: orders[(k + j) % 6] for j, n in enumerate(lib.skeleton.joint_names)}
+            path = write_motion_bvh(
+                tmp_path / f"{g.name}.bvh", lib.skeleton, g[v], rotation_order=order
+            )
+            skel, back = bvh_to_motion(read_bvh(path), metres_per_unit=1.0)
+            assert skel.joint_names == lib.skeleton.joint_names
+            assert skel.parents == lib.skeleton.parents
+            np.testing.assert_allclose(skel.offsets_m, lib.skeleton.offsets_m, atol=1e-12)
+            assert back.frame_time_s == g.frame_time_s
+            assert back.n_frames == g[v].n_frames
+            assert quat.angle_between(back.rotations, g[v].rotations).max() < 1e-6
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    orders=st.lists(st.permutations("XYZ").map("".join), min_size=4, max_size=4),
+    unit=st.sampled_from([1.0, 0.01, 0.0254]),
+)
+def test_random_rotations_round_trip_in_any_euler_order(seed, orders, unit):
+    rng = np.random.default_rng(seed)
+    skel = Skeleton(("root", "a", "b", "c"), (-1, 0, 1, 1), rng.normal(size=(4, 3)))
+    rot = Rotation.random(5 * 4, random_state=rng).as_quat().reshape(5, 4, 4)
+    trans = rng.normal(size=(5, 3))
+    motion = Motion(skel.joint_names, rot, 1 / 30, trans)
+    order = dict(zip(skel.joint_names, orders, strict=True))
+    text = format_bvh(motion_to_bvh(skel, motion, metres_per_unit=unit, rotation_order=order))
+    back_skel, back = bvh_to_motion(parse_bvh(text), metres_per_unit=unit, end_sites="drop")
+    assert back_skel.joint_names == skel.joint_names
+    np.testing.assert_allclose(back_skel.offsets_m, skel.offsets_m, atol=1e-8)
+    np.testing.assert_allclose(back.root_translation_m, trans, atol=1e-8)
+    assert quat.angle_between(back.rotations, rot).max() < 1e-6
+
+
+def test_written_angles_never_jump_by_a_full_turn():
+    # A root turning steadily about y through +-180 degrees.
+    angles = np.linspace(0, 3 * np.pi, 60)
+    rot = quat.quat_from_rotvec(np.stack([0 * angles, angles, 0 * angles], axis=-1))
+    skel = Skeleton(("root",), (-1,), [[0, 0, 0]])
+    bvh = motion_to_bvh(skel, Motion(("root",), rot[:, None], 0.02), rotation_order="ZYX")
+    assert np.abs(np.diff(bvh.values[:, 3:], axis=0)).max() < 10.0
+    back = bvh_to_motion(bvh, metres_per_unit=1.0)[1]
+    assert quat.angle_between(back.rotations[:, 0], rot).max() < 1e-6
+
+
+def test_end_joints_become_end_sites_only_while_they_do_not_rotate():
+    skel = upper_body_skeleton()
+    motion = load_gesture("wave")[(0, 0, 0)]
+    names = [j.name for j in motion_to_bvh(skel, motion).joints]
+    assert "right_hand_end" not in names and len(names) == 13
+    rot = np.array(motion.rotations)
+    rot[:, skel.index("head_end")] = Rotation.from_euler("x", 10, degrees=True).as_quat()
+    bvh = motion_to_bvh(skel, motion.with_rotations(rot))
+    assert "head_end" in bvh.joint_names
+    assert bvh.joints[bvh.joint_names.index("head_end")].end_site is not None
+    back_skel, back = bvh_to_motion(bvh, metres_per_unit=1.0)
+    assert back_skel.joint_names == skel.joint_names
+    assert quat.angle_between(back.rotations, rot).max() < 1e-6
+
+
+# -- export of a synthesized gesture ------------------------------------------
+
+
+def test_synthesized_gesture_exports_to_a_bvh_that_reads_back(tmp_path):
+    lib = load_library()
+    motion = Synthesizer(lib["point"].prototypes)({"size": 0.8, "speed": 0.3, "force": 0.6})
+    path = write_motion_bvh(tmp_path / "point.bvh", lib.skeleton, motion)
+    text = path.read_text()
+    assert text.startswith("HIERARCHY\nROOT hips\n")
+    assert f"Frames: {motion.n_frames}\nFrame Time: 0.02\n" in text
+    bvh = read_bvh(path)
+    skel, back = bvh_to_motion(bvh, metres_per_unit=1.0)
+    assert quat.angle_between(back.rotations, motion.rotations).max() < 1e-6
+    pos = skel.positions_m(back.rotations, back.root_translation_m)
+    np.testing.assert_allclose(pos, lib.skeleton.positions_m(motion.rotations), atol=1e-6)
+    np.testing.assert_allclose(
+        euler_positions_m(bvh, metres_per_unit=1.0),
+        pos[:, [skel.index(n) for n in bvh.joint_names]],
+        atol=1e-9,
+    )
+
+
+def test_write_bvh_is_atomic_and_reads_back(tmp_path):
+    bvh = parse_bvh(SMALL)
+    path = write_bvh(tmp_path / "x" / "small.bvh", bvh)
+    back = read_bvh(path)
+    assert back.joint_names == bvh.joint_names
+    np.testing.assert_array_equal(back.values, bvh.values)
+    assert [p.name for p in path.parent.iterdir()] == ["small.bvh"]
+
+
+# -- the real Mixamo clip -----------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def mixamo(shared_dir):
+    return read_bvh(shared_dir / MIXAMO)
+
+
+def test_mixamo_clip_hierarchy_and_timing(mixamo):
+    assert mixamo.n_frames == 69
+    assert mixamo.frame_time_s == pytest.approx(1 / 30, rel=1e-5)
+    assert len(mixamo.joints) == 55
+    assert mixamo.joint_names[0] == "mixamorig:Hips"
+    assert mixamo.joints[0].channels[:3] == ("Xposition", "Yposition", "Zposition")
+    assert {j.rotation_order for j in mixamo.joints} == {"ZYX"}
+    assert sum(j.end_site is not None for j in mixamo.joints) == 15
+
+
+def test_mixamo_quaternions_play_back_as_the_euler_channels(mixamo):
+    skel, motion = bvh_to_motion(mixamo, metres_per_unit=0.01, end_sites="drop")
+    ours = skel.positions_m(motion.rotations, motion.root_translation_m)
+    direct = euler_positions_m(mixamo, metres_per_unit=0.01)
+    # Frame by frame, every joint, to a micrometre.
+    assert np.abs(ours - direct).max() < 1e-6
+
+
+def test_mixamo_clip_is_a_plausible_standing_figure(mixamo):
+    skel, motion = bvh_to_motion(mixamo, metres_per_unit=0.01)
+    pos = skel.positions_m(motion.rotations, motion.root_translation_m)
+    y = {
+        n: pos[:, skel.index(f"mixamorig:{n}"), 1]
+        for n in ("Hips", "Head", "LeftHand", "RightHand", "LeftToeBase", "RightToeBase")
+    }
+    assert np.all((y["Hips"] > 0.9) & (y["Hips"] < 1.05))
+    assert np.all(y["Head"] > y["Hips"] + 0.4)
+    assert np.all((y["LeftHand"] > 0.6) & (y["RightHand"] > 0.6))
+    assert -0.02 < min(y["LeftToeBase"].min(), y["RightToeBase"].min()) < 0.08
+    # The figure walks (the hips move 2-5 cm a frame); no joint, swinging
+    # toes included, moves faster than 7.5 m/s (25 cm a frame).
+    step = np.linalg.norm(np.diff(pos, axis=0), axis=-1)
+    assert 0.01 < np.median(step[:, 0]) < 0.05
+    assert step.max() < 0.25
+
+
+def test_mixamo_round_trips_and_serves_as_prototypes(mixamo):
+    skel, motion = bvh_to_motion(mixamo, metres_per_unit=0.01)
+    text = format_bvh(motion_to_bvh(skel, motion, metres_per_unit=0.01))
+    skel2, back = bvh_to_motion(parse_bvh(text), metres_per_unit=0.01)
+    assert skel2.joint_names == skel.joint_names
+    assert quat.angle_between(back.rotations, motion.rotations).max() < 1e-6
+    np.testing.assert_allclose(back.root_translation_m, motion.root_translation_m, atol=1e-8)
+    # The clip and a twice-as-fast copy as the two ends of a speed axis.
+    fast = Motion(
+        motion.joint_names,
+        motion.rotations[::2],
+        motion.frame_time_s,
+        motion.root_translation_m[::2],
+    )
+    synth = Synthesizer(PrototypeSet(("speed",), {(0,): motion, (1,): fast}, name="mixamo"))
+    mid = synth([0.5])
+    assert fast.n_frames < mid.n_frames < motion.n_frames
+    assert quat.angle_between(synth([0.0]).rotations, motion.rotations).max() < 1e-9
+
+
+def test_mixamo_retargets_onto_the_upper_body_skeleton(mixamo):
+    src, motion = bvh_to_motion(mixamo, metres_per_unit=0.01)
+    target = upper_body_skeleton()
+    moved = retarget(motion, src, target, MIXAMO_TO_UPPER_BODY)
+    assert moved.joint_names == target.joint_names
+    ours = target.positions_m(moved.rotations)
+    theirs = src.positions_m(motion.rotations)
+    for a, b in [("left_hand", "LeftHand"), ("right_hand", "RightHand")]:
+        # Hand relative to its shoulder: proportions differ by a few cm only.
+        rel_ours = ours[:, target.index(a)] - ours[:, target.index(a.replace("hand", "upper_arm"))]
+        sb = src.index(f"mixamorig:{b.replace('Hand', 'Arm')}")
+        rel_theirs = theirs[:, src.index(f"mixamorig:{b}")] - theirs[:, sb]
+        assert np.linalg.norm(rel_ours - rel_theirs, axis=-1).max() < 0.06
+    with pytest.raises(ValueError, match=r"unknown target joints \['tail'\]"):
+        retarget(motion, src, target, {"tail": "mixamorig:Hips"})
