@@ -344,7 +344,7 @@ class PenPad(widgets.GridBox):
         if prompt is not None:
             self._prompt = prompt
         layer = self.canvas[0]
-        with hold_canvas(layer):
+        with hold_canvas():
             layer.clear()
             layer.stroke_style = GUIDE_COLOUR
             layer.line_width = 1.0
@@ -358,7 +358,7 @@ class PenPad(widgets.GridBox):
     def draw_ink(self, ink: Ink) -> None:
         """Show `ink` on the ink layer, replacing what is there."""
         layer = self.ink_layer
-        with hold_canvas(layer):
+        with hold_canvas():
             layer.clear()
             for stroke in ink.strokes:
                 self._stroke_path(layer, stroke.xy_px, stroke.pressure, start=None)
@@ -366,7 +366,7 @@ class PenPad(widgets.GridBox):
     def _draw(self, points: np.ndarray, *, start: bool) -> None:
         pressure = points[:, 3] if self._pointer_type == "pen" else None
         layer = self.ink_layer
-        with hold_canvas(layer):
+        with hold_canvas():
             self._stroke_path(
                 layer, points[:, :2], pressure, start=None if start else self._last_xy
             )
