@@ -1,0 +1,313 @@
+"""The workbench: pen pad -> pipeline -> features panel, avatar and trajectory plots.
+
+`Workbench` is what notebook 01 shows. It owns no maths: each finished
+letter goes to a `gesturelab.pipeline.Pipeline`, and the result goes to the
+`FeaturesPanel`, the avatar view and the plots.
+
+Two modes:
+
+``"letter"``
+    The recognised letter picks the gesture and the same ink sets how it is
+    performed.
+``"select"``
+    Select-then-modulate: the gesture is chosen first (the dropdown, or a
+    letter written while "next letter picks" is on), then each stroke only
+    modulates it, and the parameter sliders can set it by hand.
+"""
+
+from __future__ import annotations
+
+import html
+from collections.abc import Callable
+from typing import Any, Literal
+
+import ipywidgets as widgets
+
+from ..ink import Ink
+from ..pipeline import Pipeline, PipelineResult
+from .pad import PenPad
+from .panel import FeaturesPanel
+
+__all__ = ["Workbench"]
+
+Mode = Literal["letter", "select"]
+MODES = ("letter", "select")
+
+
+def _make_avatar(pipeline: Pipeline) -> Any:
+    from .avatar import AvatarView
+
+    return AvatarView(pipeline.library.skeleton, width_px=440, height_px=400)
+
+
+class Workbench(widgets.VBox):
+    """Write a letter, watch the avatar perform it.
+
+    Parameters
+    ----------
+    pipeline : Pipeline
+    mode : {"letter", "select"}
+    pad_size_px : (int, int)
+    letter_gap_ms : float
+        See `PenPad`; 0 finishes each letter at its pen-up.
+    avatar : widget, optional
+        The avatar view; by default `gesturelab.display.avatar.AvatarView`
+        on the library's skeleton.
+    plots : widget, optional
+        Trajectory plots; by default `gesturelab.display.plots` when present.
+    """
+
+    def __init__(
+        self,
+        pipeline: Pipeline,
+        *,
+        mode: Mode = "letter",
+        pad_size_px: tuple[int, int] = (480, 320),
+        letter_gap_ms: float = 0.0,
+        avatar: Any = None,
+        plots: Any = None,
+    ) -> None:
+        if not isinstance(pipeline, Pipeline):
+            raise TypeError(f"expected a Pipeline, got {type(pipeline).__name__}")
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        self.pipeline = pipeline
+        self.pad = PenPad(
+            width_px=int(pad_size_px[0]), height_px=int(pad_size_px[1]), letter_gap_ms=letter_gap_ms
+        )
+        stages = pipeline.stages
+        self.panel = FeaturesPanel(
+            stages.axes, stages.ranges, display_features=stages.display_features
+        )
+        self.avatar = _make_avatar(pipeline) if avatar is None else avatar
+        self.plots = plots if plots is not None else self._make_plots()
+        self.results: list[PipelineResult] = []
+        #: Pen-up (browser ms) of each motion sent to the avatar, by its
+        #: show count, so a first-frame report can be matched to its letter.
+        self._up_ms_by_show: dict[int, float | None] = {}
+        self._n_shows = 0
+        #: ``(gesture, latency_ms)``: pen-up to the avatar's first frame of
+        #: the new motion, both read on the page's clock.
+        self.first_frame_latencies_ms: list[tuple[str, float]] = []
+        if hasattr(self.avatar, "on_first_frame"):
+            self.avatar.on_first_frame(self._first_frame)
+        self.errors: list[str] = []
+        self._result_callbacks: list[Callable[[PipelineResult], None]] = []
+
+        gestures = [(f"{g.letter} · {g.name}", g.name) for g in pipeline.library]
+        self.mode_buttons = widgets.ToggleButtons(
+            options=[("letter picks gesture", "letter"), ("select, then modulate", "select")],
+            value=mode,
+            style={"button_width": "170px"},
+        )
+        self.gesture_choice = widgets.Dropdown(
+            options=gestures,
+            value=gestures[0][1],
+            description="gesture",
+            layout=widgets.Layout(width="220px"),
+        )
+        self.pick_by_letter = widgets.ToggleButton(
+            value=False,
+            description="next letter picks",
+            icon="pencil",
+            tooltip="the next letter written selects the gesture instead of modulating it",
+        )
+        self.play_button = widgets.Button(description="perform", icon="play")
+        self.param_sliders: dict[str, widgets.FloatSlider] = {}
+        self.sliders_box = widgets.HBox()
+        self.status = widgets.HTML("")
+        self.select_box = widgets.VBox(
+            [
+                widgets.HBox([self.gesture_choice, self.pick_by_letter, self.play_button]),
+                self.sliders_box,
+            ]
+        )
+        self._suspend_sliders = False
+        self._build_sliders()
+
+        self.mode_buttons.observe(self._mode_changed, names="value")
+        self.gesture_choice.observe(self._gesture_changed, names="value")
+        self.play_button.on_click(lambda _b: self.perform_sliders())
+        self.pad.on_ink(self.handle_ink)
+        self.panel.on_range_change(self.tune_range)
+        clear = widgets.Button(description="clear pad", icon="eraser")
+        clear.on_click(lambda _b: self.pad.clear_ink())
+
+        left = widgets.VBox(
+            [self.mode_buttons, self.select_box, self.pad, widgets.HBox([clear, self.status])]
+        )
+        top = widgets.HBox([left, getattr(self.avatar, "widget", self.avatar)])
+        children = [top, self.panel]
+        if self.plots is not None:
+            children.append(self.plots)
+        super().__init__(children=children)
+        self.add_class("gesturelab-workbench")
+        self._mode_changed({"new": mode})
+
+    # ------------------------------------------------------------ construction
+    @classmethod
+    def from_sample_data(cls, **options: Any) -> Workbench:
+        """The workbench on the shipped gesture library and letter templates."""
+        return cls(Pipeline.from_sample_data(), **options)
+
+    def _make_plots(self) -> Any:
+        try:
+            from . import plots as plots_module
+        except ImportError:
+            return None
+        factory = getattr(plots_module, "TrajectoryPlots", None)
+        return None if factory is None else factory(self.pipeline.library.skeleton)
+
+    # ------------------------------------------------------------ callbacks
+    def on_result(self, callback: Callable[[PipelineResult], None]) -> None:
+        """Call ``callback(result)`` after each result is shown."""
+        self._result_callbacks.append(callback)
+
+    @property
+    def mode(self) -> Mode:
+        return self.mode_buttons.value
+
+    @mode.setter
+    def mode(self, value: Mode) -> None:
+        if value not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {value!r}")
+        self.mode_buttons.value = value
+
+    @property
+    def last_result(self) -> PipelineResult | None:
+        return self.results[-1] if self.results else None
+
+    def _mode_changed(self, change: dict) -> None:
+        self.select_box.layout.display = "" if change["new"] == "select" else "none"
+
+    def _gesture_changed(self, _change: dict) -> None:
+        self._build_sliders()
+
+    def _build_sliders(self) -> None:
+        g = self.pipeline.gesture(self.gesture_choice.value)
+        self.param_sliders = {}
+        for a in g.axes:
+            s = widgets.FloatSlider(
+                value=0.5,
+                min=0.0,
+                max=1.0,
+                step=0.01,
+                description=a,
+                continuous_update=False,
+                layout=widgets.Layout(width="230px"),
+            )
+            s.observe(self._slider_moved, names="value")
+            self.param_sliders[a] = s
+        self.sliders_box.children = list(self.param_sliders.values())
+
+    def _slider_moved(self, _change: dict) -> None:
+        if not self._suspend_sliders:
+            self.perform_sliders()
+
+    def _set_sliders(self, params: dict[str, float]) -> None:
+        self._suspend_sliders = True
+        try:
+            for a, v in params.items():
+                if a in self.param_sliders:
+                    self.param_sliders[a].value = round(v, 2)
+        finally:
+            self._suspend_sliders = False
+
+    # ------------------------------------------------------------ the work
+    def handle_ink(self, ink: Ink) -> PipelineResult | None:
+        """Run one finished letter through the pipeline and show the result."""
+        try:
+            if self.mode == "letter":
+                result = self.pipeline(ink)
+            elif self.pick_by_letter.value:
+                result = self.pipeline(ink)
+                if result.gesture is not None:
+                    self.pick_by_letter.value = False
+                    self.gesture_choice.value = result.gesture
+                    self._set_sliders(dict(result.params))
+            else:
+                result = self.pipeline.modulate(ink, gesture=self.gesture_choice.value)
+                self._set_sliders(dict(result.params))
+        except ValueError as exc:
+            # An ink the pipeline cannot read (one point, a dot): say so, keep going.
+            self.errors.append(str(exc))
+            self.status.value = f"<span style='color:#a33'>{html.escape(str(exc))}</span>"
+            return None
+        self.show(result)
+        return result
+
+    def perform_sliders(self) -> PipelineResult:
+        """Perform the selected gesture at the sliders' parameters."""
+        params = {a: s.value for a, s in self.param_sliders.items()}
+        result = self.pipeline.perform(self.gesture_choice.value, params)
+        self.show(result)
+        return result
+
+    def select(self, gesture: str) -> None:
+        """Select-then-modulate: choose `gesture` (a name or its letter)."""
+        self.mode = "select"
+        self.gesture_choice.value = self.pipeline.gesture(gesture).name
+
+    def tune_range(self, axis: str, low_high: tuple[float, float]) -> PipelineResult | None:
+        """Change a calibration axis's range and redo the last letter with it."""
+        self.pipeline.tune_range(axis, low_high)
+        self.panel.set_ranges({axis: low_high})
+        last = self.last_result
+        if last is None or last.ink is None:
+            return None
+        result = self.pipeline.rerun(last)
+        self.show(result)
+        return result
+
+    def show(self, result: PipelineResult) -> None:
+        """Send a result to the panel, the avatar and the plots."""
+        self.results.append(result)
+        self.panel.show(result)
+        if result.motion is not None:
+            gesture = self.pipeline.library[result.gesture]
+            self._n_shows += 1
+            self._up_ms_by_show[self._n_shows] = (
+                self.pad.last_up_ms if result.ink is not None else None
+            )
+            self.avatar.show_motion(result.motion, prototypes=gesture.prototypes, name=gesture.name)
+            if self.plots is not None:
+                self.plots.show_result(result)
+        total = result.timings_s.get("total")
+        took = "" if total is None else f" in {total * 1e3:.1f} ms"
+        self.status.value = (
+            f"{html.escape(result.gesture)}{took}" if result.gesture else html.escape(result.reason)
+        )
+        for cb in list(self._result_callbacks):
+            cb(result)
+
+    def _first_frame(self, report: dict) -> None:
+        up_ms = self._up_ms_by_show.pop(int(report.get("token", -1)), None)
+        if up_ms is not None and "frame_ms" in report:
+            self.first_frame_latencies_ms.append(
+                (str(report.get("name", "")), float(report["frame_ms"]) - up_ms)
+            )
+
+    def state(self) -> dict:
+        """A JSON-friendly digest of the last result and the pad (for the kernel probe)."""
+        ink = self.pad.last_ink
+        return {
+            "n_results": len(self.results),
+            "last": None if self.last_result is None else self.last_result.summary(),
+            "mode": self.mode,
+            "errors": list(self.errors),
+            "pad": {
+                "n_letters": self.pad.n_letters,
+                "time_origin_ms": self.pad.time_origin_ms,
+                "last_t_ms": None if ink is None else ink.t_ms.tolist(),
+                "last_pressure": None
+                if ink is None or ink.pressure is None
+                else ink.pressure.tolist(),
+                "last_tilt_deg": None
+                if ink is None or ink.tilt_deg is None
+                else ink.tilt_deg.tolist(),
+                "last_pointer_types": None if ink is None else list(ink.pointer_types),
+                "latencies_ms": list(self.pad.latencies_ms),
+                "first_frame_latencies_ms": list(self.first_frame_latencies_ms),
+                "callback_times_s": list(self.pad.callback_times_s),
+            },
+        }
