@@ -39,6 +39,7 @@ __all__ = [
     "Pipeline",
     "PipelineResult",
     "Stages",
+    "TableParams",
     "default_calibration",
     "default_map_params",
     "default_stages",
@@ -446,32 +447,53 @@ def default_calibration() -> Any:
     )
 
 
+@dataclass(frozen=True)
+class TableParams:
+    """Expression parameters from a `gesturelab.mapping.MapTable`, force from pressure.
+
+    The table maps the normalised calibration axes (size, speed) to the
+    gesture's axes. A ``force`` axis has no calibration axis: when the
+    table does not produce it and the ink has pen pressure, it takes the
+    mean pressure (already in [0, 1]); otherwise the table's neutral value.
+    """
+
+    table: Any = None
+
+    def __post_init__(self) -> None:
+        if self.table is None:
+            from .mapping import MapTable
+
+            object.__setattr__(self, "table", MapTable())
+
+    def __call__(
+        self, normalised: Mapping[str, float], raw: Mapping[str, float], gesture: Gesture
+    ) -> dict[str, float]:
+        expr = self.table(normalised, gesture=gesture.name, axes=gesture.axes)
+        out = {a: float(expr.params[a]) for a in gesture.axes}
+        produced = self.table.map_for(gesture.name).outputs
+        if "force" in out and "force" not in produced and "pressure_mean" in raw:
+            out["force"] = float(np.clip(raw["pressure_mean"], 0.0, 1.0))
+        return out
+
+
 def default_map_params(
     normalised: Mapping[str, float], raw: Mapping[str, float], gesture: Gesture
 ) -> dict[str, float]:
-    """Each gesture axis from the calibration axis of the same name.
-
-    ``force`` reads the mean pen pressure (already in [0, 1]) when the ink
-    has one; an axis with no source sits at the middle, 0.5.
-    """
-    out = {}
-    for axis in gesture.axes:
-        if axis in normalised:
-            out[axis] = float(normalised[axis])
-        elif axis == "force" and "pressure_mean" in raw:
-            out[axis] = float(np.clip(raw["pressure_mean"], 0.0, 1.0))
-        else:
-            out[axis] = 0.5
-    return out
+    """`TableParams` with the mapping module's default (direct) table."""
+    return _DEFAULT_TABLE_PARAMS(normalised, raw, gesture)
 
 
-def default_stages(calibration: Any = None) -> Stages:
-    """`default_calibration` (or `calibration`), `default_map_params`, `DISPLAY_FEATURES`."""
+def default_stages(calibration: Any = None, map_table: Any = None) -> Stages:
+    """`default_calibration` (or `calibration`), the map table (direct by default),
+    `DISPLAY_FEATURES`."""
     return Stages(
         default_calibration() if calibration is None else calibration,
-        default_map_params,
+        TableParams(map_table),
         DISPLAY_FEATURES,
     )
+
+
+_DEFAULT_TABLE_PARAMS = TableParams()
 
 
 def _check_ink(ink: object) -> None:
