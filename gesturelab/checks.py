@@ -138,7 +138,7 @@ _MEASURED = {
 
 
 def _edges(n_axes: int, axis: int) -> list[tuple[Vertex, Vertex]]:
-    return [(v, (*v[:axis], 1, *v[axis + 1:])) for v in vertices(n_axes) if v[axis] == 0]
+    return [(v, (*v[:axis], 1, *v[axis + 1 :])) for v in vertices(n_axes) if v[axis] == 0]
 
 
 def check_gesture(

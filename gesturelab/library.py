@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import os
 import re
+import zipfile
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -535,7 +536,11 @@ def _read_prototype(path: Path, meta: dict) -> Motion:
             f"prototype file {path.name} is missing (gesture {meta['name']!r} needs all "
             f"{2 ** len(meta['axes'])} vertices)",
         )
-    arrays = read_npz(path, required={"rotations": 3, "joint_names": 1, "frame_time_s": 0})
+    try:
+        arrays = read_npz(path, required={"rotations": 3, "joint_names": 1, "frame_time_s": 0})
+    except zipfile.BadZipFile as exc:
+        # `_files.read_npz` lets this one through (a truncated zip).
+        raise FileFormatError(path, f"not a readable .npz ({exc})") from None
     names = [str(n) for n in arrays["joint_names"]]
     if names != meta["joint_names"]:
         raise FileFormatError(

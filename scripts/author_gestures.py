@@ -38,6 +38,36 @@ Pose = dict[str, np.ndarray]
 # -- rotations in the skeleton's conventions (see gesturelab.skeleton) -------
 
 
+# Accepted ranges in degrees, inside ordinary active ranges of motion
+# (shoulder abduction and flexion to 180, humeral rotation about +-90, elbow
+# flexion to 145, wrist flexion/extension about +-70, clavicle elevation to
+# 40; trunk flexion at the hips to 90, neck and head together about 45 each
+# way, lateral head tilt about 40).
+RANGES_DEG = {
+    "abduct": (0.0, 180.0),
+    "flex": (-40.0, 180.0),
+    "horizontal": (-30.0, 130.0),
+    "twist": (-90.0, 90.0),
+    "elbow": (0.0, 145.0),
+    "wrist": (-70.0, 70.0),
+    "clavicle": (-10.0, 40.0),
+    "hips": (-20.0, 90.0),
+    "spine": (-20.0, 45.0),
+    "chest": (-20.0, 30.0),
+    "neck": (-30.0, 40.0),
+    "head": (-30.0, 40.0),
+    "head_tilt": (-40.0, 40.0),
+    "turn": (-60.0, 60.0),
+}
+
+
+def _in_range(part: str, **angles_deg: float) -> None:
+    for name, value in angles_deg.items():
+        lo, hi = RANGES_DEG[name]
+        if not lo <= value <= hi:
+            raise ValueError(f"{part} angle {name}={value} deg is outside [{lo}, {hi}]")
+
+
 def rot(*steps: tuple[str, float]) -> np.ndarray:
     """Compose rotations about the parent's x/y/z axes, applied in order (degrees)."""
     q = quat.identity()
@@ -72,6 +102,16 @@ def arm(
     elbow: flexion (0 straight, ranges 0..145); wrist: flexion of the hand
     towards the palm side of the forearm's bend; clavicle: shoulder elevation.
     """
+    _in_range(
+        "arm",
+        abduct=abduct,
+        flex=flex,
+        horizontal=horizontal,
+        twist=twist,
+        elbow=elbow,
+        wrist=wrist,
+        clavicle=clavicle,
+    )
     upper = rot(("x", -twist), ("z", -90.0 + abduct), ("x", -flex), ("y", -horizontal))
     poses = {
         "clavicle": rot(("z", clavicle)),
@@ -95,6 +135,16 @@ def torso(
     turn: float = 0.0,
 ) -> Pose:
     """Forward flexion (degrees, + bends forward) per torso joint; turn about y."""
+    _in_range(
+        "torso",
+        hips=hips,
+        spine=spine,
+        chest=chest,
+        neck=neck,
+        head=head,
+        head_tilt=head_tilt,
+        turn=turn,
+    )
     return {
         "hips": rot(("x", hips)),
         "spine": rot(("x", spine), ("y", turn / 2)),
@@ -137,17 +187,21 @@ def min_jerk(t: np.ndarray) -> np.ndarray:
 
 
 def render(segments: list[Segment], *, start: Pose = REST) -> Motion:
-    """Sample keyframe transitions at 50 Hz into a Motion."""
-    total = sum(s.duration_s for s in segments)
-    n = round(total / FRAME_TIME_S) + 1
-    t = np.arange(n) * FRAME_TIME_S
-    starts = np.concatenate([[0.0], np.cumsum([s.duration_s for s in segments])])
+    """Sample keyframe transitions at 50 Hz into a Motion.
+
+    Segment durations are rounded to whole frames, so every keyframe, the
+    last (the rest pose) included, falls exactly on a frame.
+    """
+    frames = [max(1, round(s.duration_s / FRAME_TIME_S)) for s in segments]
+    n = sum(frames) + 1
+    t = np.arange(n, dtype=np.float64)
+    starts = np.concatenate([[0], np.cumsum(frames)]).astype(np.float64)
     rotations = np.empty((n, len(UPPER_BODY_JOINTS), 4))
     prev = start
     for i, seg in enumerate(segments):
         last = i == len(segments) - 1
-        sel = (t >= starts[i] - 1e-9) & ((t < starts[i + 1] - 1e-9) | last)
-        frac = min_jerk((t[sel] - starts[i]) / (seg.duration_s * seg.finish))
+        sel = (t >= starts[i]) & ((t < starts[i + 1]) | last)
+        frac = min_jerk((t[sel] - starts[i]) / (frames[i] * seg.finish))
         for j, name in enumerate(UPPER_BODY_JOINTS):
             rotations[sel, j] = quat.slerp(prev[name], seg.target[name], frac)
         prev = seg.target
