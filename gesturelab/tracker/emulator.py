@@ -572,6 +572,8 @@ class PtyEmulator:
         self._stop.set()
 
     def _flush(self, *, block: bool = False) -> None:
+        if time.monotonic() < self._stall_until:
+            return  # the line is holding; the backlog waits
         while self._backlog and not self.unplugged:
             _, w, _ = select.select([], [self._master], [], 0.05 if block else 0)
             if not w:

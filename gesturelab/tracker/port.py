@@ -14,6 +14,7 @@ message that says what was asked and what happened:
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable, Sequence
 
@@ -36,6 +37,14 @@ from .protocol import (
     to_bird,
 )
 from .recording import FrameAssembler, Recording
+
+try:  # POSIX ports raise termios.error, which is not an OSError, on a dead line
+    import termios
+
+    _PORT_ERRORS: tuple[type[BaseException], ...] = (serial.SerialException, OSError,
+                                                     termios.error)
+except ImportError:  # pragma: no cover - Windows
+    _PORT_ERRORS = (serial.SerialException, OSError)
 
 __all__ = [
     "FlockOfBirds",
@@ -81,34 +90,48 @@ class FlockOfBirds:
         How long to wait for an answer before `TrackerTimeout`.
     """
 
-    def __init__(self, port: serial.SerialBase, *, addresses: Sequence[int] | None = None,
-                 timeout_s: float = 0.5) -> None:
+    def __init__(
+        self,
+        port: serial.SerialBase,
+        *,
+        addresses: Sequence[int] | None = None,
+        timeout_s: float = 0.5,
+    ) -> None:
         if addresses is not None:
             addresses = tuple(int(a) for a in addresses)
             bad = [a for a in addresses if not 1 <= a <= MAX_FBB_ADDRESS]
             if not addresses or bad or len(set(addresses)) != len(addresses):
-                raise ValueError(f"expected distinct FBB addresses in 1..{MAX_FBB_ADDRESS}, "
-                                 f"got {list(addresses)}")
+                raise ValueError(
+                    f"expected distinct FBB addresses in 1..{MAX_FBB_ADDRESS}, "
+                    f"got {list(addresses)}"
+                )
         if not timeout_s > 0:
             raise ValueError(f"expected a positive timeout_s, got {timeout_s!r}")
         self.port = port
         self.addresses = addresses
         self.timeout_s = float(timeout_s)
-        self.port.timeout = self.timeout_s
+        self._set_timeout(self.timeout_s)
         self.output_format = OutputFormat.POSITION_ANGLES  # the device's power-on format
         self.full_scale_inch = 36.0
         self.group_mode = False
 
     @classmethod
-    def open(cls, url: str, *, baudrate: int = 115200, addresses: Sequence[int] | None = None,
-             timeout_s: float = 0.5) -> FlockOfBirds:
+    def open(
+        cls,
+        url: str,
+        *,
+        baudrate: int = 115200,
+        addresses: Sequence[int] | None = None,
+        timeout_s: float = 0.5,
+    ) -> FlockOfBirds:
         """Open a device path (``/dev/ttyUSB0``, ``COM3``) or pyserial URL (``loop://``).
 
         RTS is held low: on the Flock, RTS high holds the bird in reset.
         """
         try:
-            port = serial.serial_for_url(url, baudrate=baudrate, timeout=timeout_s,
-                                         do_not_open=True)
+            port = serial.serial_for_url(
+                url, baudrate=baudrate, timeout=timeout_s, do_not_open=True
+            )
             port.rts = False
             port.open()
         except (serial.SerialException, OSError, ValueError) as exc:
@@ -134,8 +157,10 @@ class FlockOfBirds:
     def _prefix(self, address: int | None, command: bytes) -> bytes:
         if address is None or self.addresses is None:
             if address not in (None, 1) and self.addresses is None:
-                raise ValueError(f"a standalone bird has no FBB address {address}; pass "
-                                 "addresses= to FlockOfBirds for a flock")
+                raise ValueError(
+                    f"a standalone bird has no FBB address {address}; pass "
+                    "addresses= to FlockOfBirds for a flock"
+                )
             return command
         if address not in self.addresses:
             raise ValueError(f"bird {address} is not among this flock's {list(self.addresses)}")
@@ -147,25 +172,28 @@ class FlockOfBirds:
         try:
             self.port.write(data)
             self.port.flush()
-        except (serial.SerialException, OSError) as exc:
+        except _PORT_ERRORS as exc:
             raise TrackerDisconnected(
-                f"tracker port {self.port.port!r} failed while sending {data!r}: {exc}") from exc
+                f"tracker port {self.port.port!r} failed while sending {data!r}: {exc}"
+            ) from exc
+
+    def _set_timeout(self, timeout_s: float) -> None:
+        # pyserial reconfigures the port on every change; a dead port shows
+        # up on the next read instead, with a clearer message.
+        if self.port.timeout != timeout_s:
+            with contextlib.suppress(*_PORT_ERRORS):
+                self.port.timeout = timeout_s
 
     def _read_exactly(self, n: int, what: str) -> bytes:
         got = b""
         deadline = time.monotonic() + self.timeout_s
+        self._set_timeout(self.timeout_s)
         try:
-            while len(got) < n:
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    break
-                self.port.timeout = left
+            while len(got) < n and time.monotonic() < deadline:
                 got += self.port.read(n - len(got))
-        except (serial.SerialException, OSError) as exc:
+        except _PORT_ERRORS as exc:
             raise TrackerDisconnected(
                 f"tracker port {self.port.port!r} failed while reading {what}: {exc}") from exc
-        finally:
-            self.port.timeout = self.timeout_s
         if len(got) < n:
             raise TrackerTimeout(
                 f"no answer to {what} within {self.timeout_s} s: expected {n} byte(s), got "
@@ -175,7 +203,7 @@ class FlockOfBirds:
     def _discard_input(self) -> None:
         try:
             self.port.reset_input_buffer()
-        except (serial.SerialException, OSError) as exc:
+        except _PORT_ERRORS as exc:
             raise TrackerDisconnected(f"tracker port {self.port.port!r} failed: {exc}") from exc
 
     # -- EXAMINE / CHANGE VALUE --------------------------------------------------
@@ -185,8 +213,9 @@ class FlockOfBirds:
         self._discard_input()
         self.send(examine_value_command(parameter), address=address)
         who = "" if address is None else f" of bird {address}"
-        return self._read_exactly(EXAMINE_REPLY_BYTES[parameter],
-                                  f"EXAMINE VALUE parameter {parameter}{who}")
+        return self._read_exactly(
+            EXAMINE_REPLY_BYTES[parameter], f"EXAMINE VALUE parameter {parameter}{who}"
+        )
 
     def change(self, parameter: int, value: int, *, address: int | None = None) -> None:
         """CHANGE VALUE (no answer is sent)."""
@@ -217,10 +246,14 @@ class FlockOfBirds:
     ) -> None:
         words = {v: k for k, v in FULL_SCALE_INCH.items()}
         if float(full_scale_inch) not in words:
-            raise ValueError(f"expected a position full scale of 36 or 72 inches, "
-                             f"got {full_scale_inch!r}")
-        targets = [address] if address is not None else (
-            [None] if self.addresses is None else list(self.addresses))
+            raise ValueError(
+                f"expected a position full scale of 36 or 72 inches, got {full_scale_inch!r}"
+            )
+        targets = (
+            [address]
+            if address is not None
+            else ([None] if self.addresses is None else list(self.addresses))
+        )
         for a in targets:
             self.change(Parameter.POSITION_SCALING, words[float(full_scale_inch)], address=a)
         self.full_scale_inch = float(full_scale_inch)
@@ -245,20 +278,30 @@ class FlockOfBirds:
 
     # -- other commands -----------------------------------------------------------
 
-    def set_output_format(self, output_format: OutputFormat | str, *,
-                          address: int | None = None) -> None:
+    def set_output_format(
+        self, output_format: OutputFormat | str, *, address: int | None = None
+    ) -> None:
         """Select the record format, for one bird or (by default) all of them."""
-        fmt = (OutputFormat.from_name(output_format) if isinstance(output_format, str)
-               else output_format)
-        targets = [address] if address is not None else (
-            [None] if self.addresses is None else list(self.addresses))
+        fmt = (
+            OutputFormat.from_name(output_format)
+            if isinstance(output_format, str)
+            else output_format
+        )
+        targets = (
+            [address]
+            if address is not None
+            else ([None] if self.addresses is None else list(self.addresses))
+        )
         for a in targets:
             self.send(fmt.command, address=a)
         self.output_format = fmt
 
     def set_hemisphere(self, hemisphere: Hemisphere | str, *, address: int | None = None) -> None:
-        targets = [address] if address is not None else (
-            [None] if self.addresses is None else list(self.addresses))
+        targets = (
+            [address]
+            if address is not None
+            else ([None] if self.addresses is None else list(self.addresses))
+        )
         for a in targets:
             self.send(hemisphere_command(hemisphere), address=a)
 
@@ -268,9 +311,14 @@ class FlockOfBirds:
     def sleep(self) -> None:
         self.send(Command.SLEEP)
 
-    def configure(self, *, output_format: OutputFormat | str = OutputFormat.QUATERNION,
-                  full_scale_inch: float = 36.0, rate_hz: float | None = 50.0,
-                  hemisphere: Hemisphere | str | None = Hemisphere.FORWARD) -> None:
+    def configure(
+        self,
+        *,
+        output_format: OutputFormat | str = OutputFormat.QUATERNION,
+        full_scale_inch: float = 36.0,
+        rate_hz: float | None = 50.0,
+        hemisphere: Hemisphere | str | None = Hemisphere.FORWARD,
+    ) -> None:
         """Typical set-up: run, format, scaling, hemisphere, rate, group mode for a flock."""
         self.run()
         self.set_output_format(output_format)
@@ -286,8 +334,9 @@ class FlockOfBirds:
     # -- records ------------------------------------------------------------------
 
     def _parser(self) -> RecordParser:
-        return RecordParser(self.output_format, full_scale_inch=self.full_scale_inch,
-                            group_mode=self.group_mode)
+        return RecordParser(
+            self.output_format, full_scale_inch=self.full_scale_inch, group_mode=self.group_mode
+        )
 
     def point(self) -> RecordBatch:
         """POINT: one record (from every bird in group mode), waiting at most the timeout."""
@@ -299,8 +348,9 @@ class FlockOfBirds:
         raw = self._read_exactly(need, "POINT")
         batch = parser.feed(raw)
         if len(batch) != want:
-            raise TrackerError(f"POINT answer {raw!r} held {len(batch)} valid record(s), "
-                               f"expected {want}")
+            raise TrackerError(
+                f"POINT answer {raw!r} held {len(batch)} valid record(s), expected {want}"
+            )
         return batch
 
     def record(
@@ -335,26 +385,33 @@ class FlockOfBirds:
         rate = self.measurement_rate_hz() if rate_hz is None else float(rate_hz)
         stall = self.timeout_s if stall_timeout_s is None else float(stall_timeout_s)
         parser = self._parser()
-        assembler = FrameAssembler(self.birds if self.group_mode else self.birds[:1],
-                                   record_length=parser.record_length, group_mode=self.group_mode)
+        assembler = FrameAssembler(
+            self.birds if self.group_mode else self.birds[:1],
+            record_length=parser.record_length,
+            group_mode=self.group_mode,
+        )
         want_cycles = round(duration_s * rate) + 1
 
         def result() -> Recording:
-            return assembler.recording(rate_hz=rate, has_position=self.output_format.has_position,
-                                       dropped_bytes=parser.dropped_bytes,
-                                       rejected_records=parser.rejected_records)
+            return assembler.recording(
+                rate_hz=rate,
+                has_position=self.output_format.has_position,
+                dropped_bytes=parser.dropped_bytes,
+                rejected_records=parser.rejected_records,
+            )
 
         self._discard_input()
         self.send(Command.STREAM)
         last_byte = time.monotonic()
+        self._set_timeout(min(stall, 0.05))
         try:
             while assembler.n_frames == 0 or assembler.last_cycle < want_cycles - 1:
                 try:
-                    self.port.timeout = min(stall, 0.05)
                     data = self.port.read(max(1, self.port.in_waiting))
-                except (serial.SerialException, OSError) as exc:
+                except _PORT_ERRORS as exc:
                     raise TrackerDisconnected(
-                        f"tracker port {self.port.port!r} failed mid-recording: {exc}") from exc
+                        f"tracker port {self.port.port!r} failed mid-recording: {exc}"
+                    ) from exc
                 now = time.monotonic()
                 if data:
                     last_byte = now
@@ -367,9 +424,12 @@ class FlockOfBirds:
             rec = result()
             raise RecordingInterrupted(
                 f"recording stopped after {rec.duration_s:.2f} s of {duration_s} s "
-                f"({rec.n_frames} frames kept): {exc}", rec, exc) from exc
+                f"({rec.n_frames} frames kept): {exc}",
+                rec,
+                exc,
+            ) from exc
         finally:
-            self.port.timeout = self.timeout_s
+            self._set_timeout(self.timeout_s)
         self._stop_stream()
         rec = result()
         keep = rec.frame_index <= rec.frame_index[0] + want_cycles - 1
@@ -383,5 +443,5 @@ class FlockOfBirds:
             while self.port.in_waiting:
                 self.port.read(self.port.in_waiting)
                 time.sleep(0.005)
-        except (serial.SerialException, OSError, TrackerError):
+        except (*_PORT_ERRORS, TrackerError):
             pass
