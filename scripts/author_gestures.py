@@ -33,7 +33,6 @@ from gesturelab.skeleton import UPPER_BODY_JOINTS, upper_body_skeleton
 FRAME_TIME_S = 0.02  # 50 Hz, the trackers' rate
 OUT = Path(__file__).resolve().parents[1] / "sample_data" / "gestures"
 
-Pose = dict[str, np.ndarray]
 
 # -- rotations in the skeleton's conventions (see gesturelab.skeleton) -------
 
@@ -61,111 +60,136 @@ RANGES_DEG = {
 }
 
 
-def _in_range(part: str, **angles_deg: float) -> None:
+def _in_range(part: str, **angles_deg: np.ndarray) -> None:
     for name, value in angles_deg.items():
         lo, hi = RANGES_DEG[name]
-        if not lo <= value <= hi:
-            raise ValueError(f"{part} angle {name}={value} deg is outside [{lo}, {hi}]")
+        v = np.asarray(value)
+        if v.min() < lo or v.max() > hi:
+            raise ValueError(
+                f"{part} angle {name} reaches {v.min():.1f}..{v.max():.1f} deg, "
+                f"outside [{lo}, {hi}]"
+            )
 
 
-def rot(*steps: tuple[str, float]) -> np.ndarray:
-    """Compose rotations about the parent's x/y/z axes, applied in order (degrees)."""
-    q = quat.identity()
+def rot(*steps: tuple[str, np.ndarray]) -> np.ndarray:
+    """Compose rotations about the parent's x/y/z axes, applied in order.
+
+    Angles in degrees, scalars or arrays of shape (frames,); returns
+    quaternions of shape (frames, 4).
+    """
+    q = None
     for axis, deg in steps:
-        v = np.zeros(3)
-        v["xyz".index(axis)] = np.radians(deg)
-        q = quat.multiply(quat.quat_from_rotvec(v), q)
+        a = np.radians(np.atleast_1d(np.asarray(deg, dtype=np.float64)))
+        v = np.zeros((a.size, 3))
+        v[:, "xyz".index(axis)] = a
+        r = quat.quat_from_rotvec(v)
+        q = r if q is None else quat.multiply(r, q)
     return q
 
 
 def mirror(q: np.ndarray) -> np.ndarray:
-    """A left-side rotation reflected through the x = 0 plane (for the right side)."""
-    return np.array([q[0], -q[1], -q[2], q[3]])
+    """Left-side rotations reflected through the x = 0 plane (for the right side)."""
+    return q * np.array([1.0, -1.0, -1.0, 1.0])
 
 
-def arm(
-    side: str,
-    *,
-    abduct: float = 12.0,
-    flex: float = 0.0,
-    horizontal: float = 0.0,
-    twist: float = 0.0,
-    elbow: float = 10.0,
-    wrist: float = 0.0,
-    clavicle: float = 0.0,
-) -> Pose:
+def arm(side: str, c: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """One arm's local rotations from anatomical angles in degrees.
 
     abduct: raise sideways from hanging (0 hanging, 90 horizontal);
     flex: raise forwards from hanging; horizontal: swing a raised arm forwards;
     twist: external (+) / internal (-) rotation of the upper arm about itself;
-    elbow: flexion (0 straight, ranges 0..145); wrist: flexion of the hand
-    towards the palm side of the forearm's bend; clavicle: shoulder elevation.
+    elbow: flexion (0 straight); wrist: flexion of the hand towards the
+    elbow's bend; clavicle: shoulder elevation.
     """
-    _in_range(
-        "arm",
-        abduct=abduct,
-        flex=flex,
-        horizontal=horizontal,
-        twist=twist,
-        elbow=elbow,
-        wrist=wrist,
-        clavicle=clavicle,
+    _in_range(f"{side} arm", **c)
+    upper = rot(
+        ("x", -c["twist"]),
+        ("z", -90.0 + c["abduct"]),
+        ("x", -c["flex"]),
+        ("y", -c["horizontal"]),
     )
-    upper = rot(("x", -twist), ("z", -90.0 + abduct), ("x", -flex), ("y", -horizontal))
     poses = {
-        "clavicle": rot(("z", clavicle)),
+        "clavicle": rot(("z", c["clavicle"])),
         "upper_arm": upper,
-        "forearm": rot(("y", -elbow)),
-        "hand": rot(("y", -wrist)),
+        "forearm": rot(("y", -c["elbow"])),
+        "hand": rot(("y", -c["wrist"])),
     }
     if side == "right":
         poses = {k: mirror(q) for k, q in poses.items()}
     return {f"{side}_{k}": q for k, q in poses.items()}
 
 
-def torso(
-    *,
-    hips: float = 0.0,
-    spine: float = 0.0,
-    chest: float = 0.0,
-    neck: float = 0.0,
-    head: float = 0.0,
-    head_tilt: float = 0.0,
-    turn: float = 0.0,
-) -> Pose:
-    """Forward flexion (degrees, + bends forward) per torso joint; turn about y."""
-    _in_range(
-        "torso",
-        hips=hips,
-        spine=spine,
-        chest=chest,
-        neck=neck,
-        head=head,
-        head_tilt=head_tilt,
-        turn=turn,
-    )
+def torso(c: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Forward flexion (degrees, + bends forward) per torso joint, lateral head
+    tilt, and a turn about y shared by spine and chest."""
+    _in_range("torso", **c)
     return {
-        "hips": rot(("x", hips)),
-        "spine": rot(("x", spine), ("y", turn / 2)),
-        "chest": rot(("x", chest), ("y", turn / 2)),
-        "neck": rot(("x", neck)),
-        "head": rot(("x", head), ("z", head_tilt)),
+        "hips": rot(("x", c["hips"])),
+        "spine": rot(("x", c["spine"]), ("y", c["turn"] / 2)),
+        "chest": rot(("x", c["chest"]), ("y", c["turn"] / 2)),
+        "neck": rot(("x", c["neck"])),
+        "head": rot(("x", c["head"]), ("z", c["head_tilt"])),
     }
 
 
-def pose(*parts: Pose) -> Pose:
-    """Merge partial poses over the rest pose (arms hanging, torso upright)."""
-    out = {name: quat.identity() for name in UPPER_BODY_JOINTS}
-    out.update(torso())
-    out.update(arm("left"))
-    out.update(arm("right"))
-    for p in parts:
-        out.update(p)
+# A keyframe is a value for every angle channel ("right.elbow", "torso.hips",
+# ...). Transitions interpolate these angles, not quaternions, so each
+# anatomical degree of freedom moves monotonically from key to key, the way
+# a person lowers an arm (a quaternion slerp between two distant arm poses
+# can swing the arm through the front instead).
+ARM_REST = {
+    "abduct": 12.0,
+    "flex": 0.0,
+    "horizontal": 0.0,
+    "twist": 0.0,
+    "elbow": 10.0,
+    "wrist": 0.0,
+    "clavicle": 0.0,
+}
+TORSO_REST = {
+    "hips": 0.0,
+    "spine": 0.0,
+    "chest": 0.0,
+    "neck": 0.0,
+    "head": 0.0,
+    "head_tilt": 0.0,
+    "turn": 0.0,
+}
+Key = dict[str, float]
+
+
+def key(*, left: dict | None = None, right: dict | None = None, torso: dict | None = None) -> Key:
+    """A full keyframe: the rest pose (arms hanging, trunk upright) with changes."""
+    out: Key = {}
+    for part, rest, given in (
+        ("left", ARM_REST, left),
+        ("right", ARM_REST, right),
+        ("torso", TORSO_REST, torso),
+    ):
+        extra = set(given or {}) - set(rest)
+        if extra:
+            raise ValueError(f"unknown {part} channels {sorted(extra)}")
+        for name, value in rest.items():
+            out[f"{part}.{name}"] = float((given or {}).get(name, value))
     return out
 
 
-REST = pose()
+REST = key()
+
+
+def rotations_from_channels(ch: dict[str, np.ndarray]) -> np.ndarray:
+    """Local rotations, shape (frames, joints, 4), from angle channels (frames,)."""
+
+    def part(name: str) -> dict[str, np.ndarray]:
+        return {k.split(".", 1)[1]: v for k, v in ch.items() if k.startswith(name + ".")}
+
+    n = len(next(iter(ch.values())))
+    joints = {name: quat.identity((n,)) for name in UPPER_BODY_JOINTS}
+    joints.update(torso(part("torso")))
+    joints.update(arm("left", part("left")))
+    joints.update(arm("right", part("right")))
+    return np.stack([joints[name] for name in UPPER_BODY_JOINTS], axis=1)
+
 
 # -- timing -------------------------------------------------------------------
 
@@ -175,7 +199,7 @@ class Segment:
     """A transition to `target` over `duration_s`; `finish` is the fraction
     of the segment in which the transition completes (then it holds)."""
 
-    target: Pose
+    target: Key
     duration_s: float
     finish: float = 1.0
 
@@ -186,7 +210,7 @@ def min_jerk(t: np.ndarray) -> np.ndarray:
     return t**3 * (10.0 - 15.0 * t + 6.0 * t * t)
 
 
-def render(segments: list[Segment], *, start: Pose = REST) -> Motion:
+def render(segments: list[Segment], *, start: Key = REST) -> Motion:
     """Sample keyframe transitions at 50 Hz into a Motion.
 
     Segment durations are rounded to whole frames, so every keyframe, the
@@ -196,16 +220,16 @@ def render(segments: list[Segment], *, start: Pose = REST) -> Motion:
     n = sum(frames) + 1
     t = np.arange(n, dtype=np.float64)
     starts = np.concatenate([[0], np.cumsum(frames)]).astype(np.float64)
-    rotations = np.empty((n, len(UPPER_BODY_JOINTS), 4))
+    channels = {name: np.empty(n) for name in start}
     prev = start
     for i, seg in enumerate(segments):
         last = i == len(segments) - 1
         sel = (t >= starts[i]) & ((t < starts[i + 1]) | last)
         frac = min_jerk((t[sel] - starts[i]) / (frames[i] * seg.finish))
-        for j, name in enumerate(UPPER_BODY_JOINTS):
-            rotations[sel, j] = quat.slerp(prev[name], seg.target[name], frac)
+        for name in channels:
+            channels[name][sel] = prev[name] + (seg.target[name] - prev[name]) * frac
         prev = seg.target
-    return Motion(UPPER_BODY_JOINTS, rotations, FRAME_TIME_S)
+    return Motion(UPPER_BODY_JOINTS, rotations_from_channels(channels), FRAME_TIME_S)
 
 
 def lerp(a: float, b: float, u: float) -> float:
@@ -231,13 +255,18 @@ def wave(size: int, speed: int, force: int) -> Motion:
     k = SPEED_SCALE[speed]
     abduct = lerp(60.0, 105.0, size)  # elbow below / above shoulder height
     swing = lerp(12.0, 32.0, size)  # elbow flexion either side of the mean
-    raised = {"abduct": abduct, "twist": 80.0, "horizontal": 15.0}
-    mid_elbow = 80.0
+    tilt = -3.0 * size
 
-    def at(delta: float) -> Pose:
-        return pose(
-            arm("right", elbow=mid_elbow + delta, wrist=-0.4 * delta, **raised),
-            torso(head_tilt=-3.0 * size),
+    def at(delta: float) -> Key:
+        return key(
+            right={
+                "abduct": abduct,
+                "twist": 80.0,
+                "horizontal": 15.0,
+                "elbow": 80.0 + delta,
+                "wrist": -0.4 * delta,
+            },
+            torso={"head_tilt": tilt},
         )
 
     stroke_finish = finish(STROKE_FINISH, force)
@@ -254,12 +283,18 @@ def bow(size: int, speed: int) -> Motion:
     """Bend forward at the hips and spine, hold, rise; the head follows."""
     k = SPEED_SCALE[speed]
     depth = lerp(14.0, 42.0, size)  # total trunk flexion in degrees
-    down = pose(
-        torso(hips=0.6 * depth, spine=0.25 * depth, chest=0.15 * depth, head=0.3 * depth),
-        # The arms swing forward a little less than the trunk bends, so they
-        # hang nearly plumb, hands just in front of the thighs.
-        arm("left", abduct=8.0, flex=0.7 * depth, elbow=15.0),
-        arm("right", abduct=8.0, flex=0.7 * depth, elbow=15.0),
+    # The arms swing forward a little less than the trunk bends, so they
+    # hang nearly plumb, hands just in front of the thighs.
+    hang = {"abduct": 8.0, "flex": 0.7 * depth, "elbow": 15.0}
+    down = key(
+        torso={
+            "hips": 0.6 * depth,
+            "spine": 0.25 * depth,
+            "chest": 0.15 * depth,
+            "head": 0.3 * depth,
+        },
+        left=hang,
+        right=hang,
     )
     f = DEFAULT_FORCE
     return render(
@@ -274,14 +309,14 @@ def bow(size: int, speed: int) -> Motion:
 def shrug(size: int, speed: int) -> Motion:
     """Shoulders up, forearms forward and out with palms up, head tilted; then relax."""
     k = SPEED_SCALE[speed]
-    lift = lerp(10.0, 24.0, size)  # clavicle elevation
-    out = lerp(15.0, 50.0, size)  # external rotation of the upper arms
-    elbow = lerp(50.0, 80.0, size)  # forearms forward, near horizontal at 80
-    up = pose(
-        arm("left", clavicle=lift, abduct=6.0, twist=out, elbow=elbow, wrist=-10.0),
-        arm("right", clavicle=lift, abduct=6.0, twist=out, elbow=elbow, wrist=-10.0),
-        torso(head_tilt=lerp(4.0, 12.0, size), neck=-3.0),
-    )
+    arms = {
+        "clavicle": lerp(10.0, 24.0, size),  # shoulder elevation
+        "abduct": 6.0,
+        "twist": lerp(15.0, 50.0, size),  # external rotation: forearms turn out
+        "elbow": lerp(50.0, 80.0, size),  # forearms forward, near horizontal at 80
+        "wrist": -10.0,
+    }
+    up = key(left=arms, right=arms, torso={"head_tilt": lerp(4.0, 12.0, size), "neck": -3.0})
     f = DEFAULT_FORCE
     return render(
         [
@@ -297,13 +332,12 @@ def point(size: int, speed: int, force: int) -> Motion:
     k = SPEED_SCALE[speed]
     flex = lerp(35.0, 88.0, size)  # shoulder flexion: hand at waist / shoulder height
     elbow = lerp(50.0, 5.0, size)
-    lean = lerp(0.0, 6.0, size)
-    aim = pose(
-        arm("right", flex=flex, abduct=10.0, horizontal=0.0, elbow=elbow, wrist=-5.0),
-        torso(chest=lean, turn=-lerp(3.0, 10.0, size)),
+    aim = key(
+        right={"flex": flex, "abduct": 10.0, "elbow": elbow, "wrist": -5.0},
+        torso={"chest": lerp(0.0, 6.0, size), "turn": -lerp(3.0, 10.0, size)},
     )
     # Preparation: the hand draws up and back, elbow bent, before the thrust.
-    ready = pose(arm("right", flex=0.6 * flex, abduct=12.0, elbow=elbow + 35.0, wrist=5.0))
+    ready = key(right={"flex": 0.6 * flex, "abduct": 12.0, "elbow": elbow + 35.0, "wrist": 5.0})
     return render(
         [
             Segment(ready, 0.45 * k, finish(PREP_FINISH, force)),
@@ -318,8 +352,8 @@ def nod(size: int, speed: int, force: int) -> Motion:
     """Two downward head nods from the neck, back to upright."""
     k = SPEED_SCALE[speed]
     depth = lerp(9.0, 24.0, size)
-    down = pose(torso(neck=0.45 * depth, head=0.55 * depth))
-    up = pose(torso(neck=-0.1 * depth, head=-0.1 * depth))
+    down = key(torso={"neck": 0.45 * depth, "head": 0.55 * depth})
+    up = key(torso={"neck": -0.1 * depth, "head": -0.1 * depth})
     sf = finish(STROKE_FINISH, force)
     return render(
         [
