@@ -1,0 +1,150 @@
+// The avatar's conductor: starts, pauses and seeks pythreejs AnimationActions
+// in the browser, once each action's three.js object exists.
+//
+// pythreejs ignores a custom message (such as an action's "play") that comes
+// before the action's model has built its three.js object, and a page that
+// connects later never sees earlier messages. So the kernel sends its
+// commands here; this waits for each action to be ready, and tells the
+// kernel "ready" when a page connects so the kernel can replay its state.
+//
+// Each first frame drawn after a "run" is reported to the kernel
+// ({type: "first_frame"}), recorded in window.__gesturelabAvatarFrames and
+// dispatched as a "gesturelab-avatar-frame" event on window, so a browser
+// benchmark can time pen-up to the first frame of the new gesture.
+
+const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
+
+async function actionModel(model, id, { patient }) {
+  const tries = patient ? 150 : 1;
+  for (let i = 0; i < tries; i++) {
+    try {
+      const m = await model.widget_manager.get_model(id);
+      if (m) {
+        await m.initPromise;
+        if (m.obj) return m;
+      }
+    } catch (err) {
+      // Not created yet, or already closed.
+    }
+    if (i + 1 < tries) await sleep(20);
+  }
+  if (patient) console.warn(`gesturelab avatar: action ${id} never became ready`);
+  return null;
+}
+
+function sceneModel(action) {
+  let obj = action.get("localRoot").obj;
+  while (obj.parent) obj = obj.parent;
+  return obj.type === "Scene" ? obj.ipymodel : null;
+}
+
+// Stop an action's render loop without the state echo of pythreejs' pause().
+function halt(action) {
+  action.stopListening(null, "afterRender");
+  action.timer.stop();
+  action.obj.paused = true;
+}
+
+function rerender(actions) {
+  const seen = new Set();
+  for (const a of actions) {
+    const scene = sceneModel(a);
+    if (scene && !seen.has(scene)) {
+      seen.add(scene);
+      scene.trigger("rerender", a, {});
+    }
+  }
+}
+
+function watchFinish(model, action, isResult) {
+  if (action._gesturelabFinish) return;
+  action._gesturelabFinish = true;
+  action.get("mixer").obj.addEventListener("finished", (event) => {
+    if (event.action !== action.obj) return;
+    halt(action);
+    if (isResult) model.send({ type: "finished" });
+  });
+}
+
+function reportFirstFrame(model, actions, msg) {
+  const scene = actions.length ? sceneModel(actions[0]) : null;
+  if (!scene) return;
+  const once = () => {
+    scene.off("afterRender", once);
+    const report = { token: msg.token, name: msg.name, frame_ms: performance.now() };
+    window.__gesturelabAvatarFrames = window.__gesturelabAvatarFrames || [];
+    window.__gesturelabAvatarFrames.push(report);
+    window.dispatchEvent(new CustomEvent("gesturelab-avatar-frame", { detail: report }));
+    model.send({ type: "first_frame", ...report });
+  };
+  scene.on("afterRender", once);
+}
+
+async function run(model, msg) {
+  const stops = await Promise.all(msg.stop.map((id) => actionModel(model, id, { patient: false })));
+  const actions = await Promise.all(msg.actions.map((id) => actionModel(model, id, { patient: true })));
+  for (const a of stops) {
+    if (!a) continue;
+    halt(a);
+    a.obj.stop();
+  }
+  const live = actions.filter(Boolean);
+  live.forEach((a, k) => {
+    halt(a);
+    watchFinish(model, a, k === 0);
+    a.obj.reset();
+    a.obj.time = msg.time_s * a.obj.timeScale;
+  });
+  reportFirstFrame(model, live, msg);
+  // pythreejs' play(): activates the action, starts its clock and drives its
+  // mixer from the scene's afterRender event.
+  for (const a of live) a.play();
+}
+
+async function pause(model, msg) {
+  const actions = (await Promise.all(msg.actions.map((id) => actionModel(model, id, { patient: false })))).filter(Boolean);
+  for (const a of actions) halt(a);
+  if (actions.length && !msg.quiet) {
+    const a = actions[0];
+    model.send({ type: "paused", time_s: a.obj.time / (a.obj.timeScale || 1) });
+  }
+}
+
+async function seek(model, msg) {
+  const actions = (await Promise.all(msg.actions.map((id) => actionModel(model, id, { patient: true })))).filter(Boolean);
+  for (const a of actions) {
+    halt(a);
+    a.obj.enabled = true;
+    a.obj.time = Math.min(msg.time_s * a.obj.timeScale, a.obj.getClip().duration);
+    a.obj.play(); // three.js play() only activates it; it stays paused
+    a.get("mixer").obj.update(0);
+  }
+  rerender(actions);
+}
+
+async function stop(model, msg) {
+  const actions = (await Promise.all(msg.actions.map((id) => actionModel(model, id, { patient: false })))).filter(Boolean);
+  for (const a of actions) {
+    halt(a);
+    a.obj.stop();
+  }
+}
+
+const handlers = { run, pause, seek, stop };
+
+export default {
+  initialize({ model }) {
+    let queue = Promise.resolve();
+    model.on("msg:custom", (msg) => {
+      const handler = handlers[msg && msg.type];
+      if (!handler) return;
+      queue = queue
+        .then(() => handler(model, msg))
+        .catch((err) => console.error("gesturelab avatar:", err));
+    });
+    model.send({ type: "ready" });
+  },
+  render({ el }) {
+    el.classList.add("gesturelab-avatar-conductor");
+  },
+};

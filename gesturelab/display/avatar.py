@@ -1,0 +1,1043 @@
+"""The avatar: a skeleton drawn as a figure in pythreejs, playing motions.
+
+Two layers:
+
+- pure functions that turn a `Skeleton` and a `Motion` into what three.js
+  needs (`bone_names`, `limb_specs`, `clip_arrays`, `frame_figure`); they
+  import no widget and are tested without a browser;
+- `AvatarView`, the widget: a figure built once per skeleton (a hierarchy of
+  ``Bone`` objects with capsule-like limbs and joint spheres parented to
+  them), each motion turned into an ``AnimationClip`` of
+  ``QuaternionKeyframeTrack`` objects, play/pause/loop/scrub controls, and the
+  2^n prototypes of a gesture as translucent ghost figures, overlaid on the
+  result or standing beside it.
+
+Playback is started in the browser by a small conductor widget: pythreejs
+drops an ``AnimationAction.play()`` message that arrives before the action's
+three.js object exists (a freshly made action, or any action when a page
+connects later), so the conductor waits for each action's model to be ready
+and tells the kernel when it has connected, and the kernel then replays the
+current state.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .. import quat
+from ..motion import Motion, PrototypeSet, Skeleton, Vertex
+
+__all__ = [
+    "AvatarView",
+    "ClipArrays",
+    "Framing",
+    "LimbSpec",
+    "bone_names",
+    "clip_arrays",
+    "frame_figure",
+    "ghost_time_scales",
+    "limb_specs",
+]
+
+#: Colours of the result figure and of the prototype ghosts (vertex order).
+RESULT_COLOR = "#d9822b"
+GHOST_COLORS = (
+    "#4c78a8",
+    "#54a24b",
+    "#b279a2",
+    "#e45756",
+    "#72b7b2",
+    "#eeca3b",
+    "#9d755d",
+    "#bab0ac",
+)
+GHOST_OPACITY = 0.28
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9_-]")
+
+
+# -- pure part ---------------------------------------------------------------
+
+
+def bone_names(skeleton: Skeleton) -> tuple[str, ...]:
+    """Names safe for three.js track paths, one per joint, unique.
+
+    three.js parses a track name ``"node.property"`` and strips ``. : / [ ]``
+    from node names, so a BVH joint such as ``mixamorig:Hips`` would never be
+    found. Unsafe characters become ``_``; a clash gets the joint index.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+
+    Returns
+    -------
+    tuple of str, length J
+    """
+    out: list[str] = []
+    seen: set[str] = set()
+    for j, name in enumerate(skeleton.joint_names):
+        safe = _UNSAFE.sub("_", name) or f"joint{j}"
+        if safe in seen:
+            safe = f"{safe}_{j}"
+        seen.add(safe)
+        out.append(safe)
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class ClipArrays:
+    """Keyframe arrays of one motion, ready for three.js.
+
+    Attributes
+    ----------
+    name : str
+    duration_s : float
+        Time of the last keyframe.
+    times_s : ndarray, shape (frames,), float32
+        Shared by every track.
+    track_names : tuple of str
+        ``"<bone>.quaternion"`` per animated joint, then
+        ``"<root bone>.position"`` if the motion moves its root.
+    values : tuple of ndarray
+        Per track, flattened: ``(frames * 4,)`` quaternions ``x, y, z, w``
+        (three.js uses the same order) or ``(frames * 3,)`` positions in metres.
+    joints : tuple of int
+        Skeleton joint index of each quaternion track.
+    """
+
+    name: str
+    duration_s: float
+    times_s: NDArray[np.float32]
+    track_names: tuple[str, ...]
+    values: tuple[NDArray[np.float32], ...]
+    joints: tuple[int, ...]
+
+
+def _readonly(a: NDArray) -> NDArray:
+    a.flags.writeable = False
+    return a
+
+
+def _joint_map(skeleton: Skeleton, motion: Motion) -> list[int]:
+    index = {n: j for j, n in enumerate(skeleton.joint_names)}
+    unknown = [n for n in motion.joint_names if n not in index]
+    if unknown:
+        raise ValueError(
+            f"motion joints {unknown} are not in the skeleton; its joints are "
+            f"{list(skeleton.joint_names)}"
+        )
+    return [index[n] for n in motion.joint_names]
+
+
+def clip_arrays(skeleton: Skeleton, motion: Motion, *, name: str = "motion") -> ClipArrays:
+    """The keyframe arrays of a motion on a skeleton.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+        The figure the motion plays on; every motion joint must be one of its
+        joints (joints the motion lacks stay at rest).
+    motion : Motion
+        Local rotations, one keyframe per frame at ``motion.times_s``.
+    name : str
+        The clip's name.
+
+    Returns
+    -------
+    ClipArrays
+        Quaternions made continuous in time (same rotations, no sign flips
+        between neighbouring keys), in the motion's joint order.
+    """
+    if not isinstance(skeleton, Skeleton):
+        raise TypeError(f"expected a Skeleton, got {type(skeleton).__name__}")
+    if not isinstance(motion, Motion):
+        raise TypeError(f"expected a Motion, got {type(motion).__name__}")
+    joints = _joint_map(skeleton, motion)
+    bones = bone_names(skeleton)
+    rot = quat.make_continuous(motion.rotations, axis=0).astype(np.float32)
+    names = [f"{bones[j]}.quaternion" for j in joints]
+    values = [_readonly(np.ascontiguousarray(rot[:, k, :]).reshape(-1)) for k in range(len(joints))]
+    if motion.root_translation_m is not None:
+        pos = skeleton.offsets_m[0] + motion.root_translation_m
+        names.append(f"{bones[0]}.position")
+        values.append(_readonly(pos.astype(np.float32).reshape(-1)))
+    times = _readonly(motion.times_s.astype(np.float32))
+    return ClipArrays(
+        name=str(name),
+        duration_s=float(motion.duration_s),
+        times_s=times,
+        track_names=tuple(names),
+        values=tuple(values),
+        joints=tuple(joints),
+    )
+
+
+def ghost_time_scales(prototypes: PrototypeSet, duration_s: float) -> NDArray[np.float64]:
+    """Playback rates that make each prototype span `duration_s`.
+
+    Synthesis reads every prototype at the same phase (the time warp); played
+    at these rates the ghosts keep that phase with the result.
+
+    Parameters
+    ----------
+    prototypes : PrototypeSet
+    duration_s : float
+        The result's duration, > 0.
+
+    Returns
+    -------
+    ndarray, shape (2**n,)
+        ``d_v / duration_s`` in vertex order.
+    """
+    if not np.isfinite(duration_s) or duration_s <= 0:
+        raise ValueError(f"expected a positive duration_s, got {duration_s!r}")
+    return np.array([prototypes[v].duration_s for v in prototypes.vertices]) / duration_s
+
+
+@dataclass(frozen=True)
+class LimbSpec:
+    """One limb: a capsule from a joint to one of its children.
+
+    Attributes
+    ----------
+    parent : int
+        The joint whose bone carries the limb (it moves with that joint).
+    child : int
+    center_m : ndarray, shape (3,)
+        Limb centre in the parent joint's frame.
+    quaternion : ndarray, shape (4,)
+        Rotates the unit cylinder's +y axis onto the limb.
+    length_m, radius_m : float
+    """
+
+    parent: int
+    child: int
+    center_m: NDArray[np.float64]
+    quaternion: NDArray[np.float64]
+    length_m: float
+    radius_m: float
+
+
+def _rest_positions(skeleton: Skeleton) -> NDArray[np.float64]:
+    return skeleton.positions_m(quat.identity((skeleton.n_joints,)))
+
+
+def figure_height_m(skeleton: Skeleton) -> float:
+    """Extent of the rest pose along y (at least 1 cm)."""
+    pos = _rest_positions(skeleton)
+    return max(float(np.ptp(pos[:, 1])), float(np.ptp(pos, axis=0).max()) * 0.5, 0.01)
+
+
+def _quat_from_y(direction: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Shortest rotation taking +y onto a unit vector."""
+    y = np.array([0.0, 1.0, 0.0])
+    c = float(np.dot(y, direction))
+    if c < -1.0 + 1e-9:
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    axis = np.cross(y, direction)
+    q = np.array([*axis, 1.0 + c])
+    return q / np.linalg.norm(q)
+
+
+def _trunk_widths_m(skeleton: Skeleton, rest: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Lateral width carried by each joint: the trunk is as wide as the shoulders.
+
+    At a branching joint (two children or more) it is the x-spread of the
+    joints up to two levels below; a joint with one child carries its
+    child's width (so the spine below the chest is as wide as the chest); a
+    tip carries none.
+    """
+    n = skeleton.n_joints
+    kids = [skeleton.children(j) for j in range(n)]
+    width = np.zeros(n)
+    for j in range(n - 1, -1, -1):
+        if len(kids[j]) >= 2:
+            near = [k for c in kids[j] for k in (c, *kids[c])]
+            width[j] = float(np.ptp(rest[near, 0]))
+        elif len(kids[j]) == 1:
+            width[j] = width[kids[j][0]]
+    return width
+
+
+def _limb(parent: int, child: int, start: NDArray, end: NDArray, radius: float) -> LimbSpec:
+    off = end - start
+    length = float(np.linalg.norm(off))
+    return LimbSpec(
+        parent=parent,
+        child=child,
+        center_m=_readonly((start + end) / 2.0),
+        quaternion=_readonly(_quat_from_y(off / length)),
+        length_m=length,
+        radius_m=radius,
+    )
+
+
+def limb_specs(skeleton: Skeleton, *, radius_scale: float = 1.0) -> list[LimbSpec]:
+    """Where each limb of the figure goes.
+
+    A limb joins every joint to each child further than 1 mm away. Its radius
+    grows with its length (15 %) within bounds set by the figure's height, so
+    a forearm is thicker than a finger at any scale. Limbs of the trunk (a
+    chain that leads to a branching joint such as the chest) are a quarter of
+    the branch's width thick, and each branching joint gets one more trunk
+    limb from itself to the mean of its children (the rib cage), marked by
+    ``child == -1``.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    radius_scale : float
+        Multiplies every radius (ghost figures are drawn a little thinner so
+        the result shows where they coincide).
+
+    Returns
+    -------
+    list of LimbSpec
+    """
+    height = figure_height_m(skeleton)
+    rest = _rest_positions(skeleton)
+    trunk = 0.3 * _trunk_widths_m(skeleton, rest)
+    lo, hi, hi_trunk = 0.012 * height, 0.045 * height, 0.14 * height
+    zero = np.zeros(3)
+    out = []
+    for child, parent in enumerate(skeleton.parents):
+        if parent < 0:
+            continue
+        off = skeleton.offsets_m[child]
+        length = float(np.linalg.norm(off))
+        if length < 1e-3 or _is_head(skeleton, parent):
+            continue
+        radius = max(float(np.clip(0.15 * length, lo, hi)), min(float(trunk[child]), hi_trunk))
+        out.append(_limb(parent, child, zero, off, radius * radius_scale))
+    for j in range(skeleton.n_joints):
+        kids = skeleton.children(j)
+        if len(kids) < 2 or trunk[j] <= lo:
+            continue
+        end = skeleton.offsets_m[list(kids)].mean(axis=0)
+        if np.linalg.norm(end) < 1e-3:
+            continue
+        out.append(_limb(j, -1, zero, end, min(float(trunk[j]), hi_trunk) * radius_scale))
+    return out
+
+
+def joint_radii_m(skeleton: Skeleton, *, radius_scale: float = 1.0) -> NDArray[np.float64]:
+    """Sphere radius at each joint, shape (J,).
+
+    Each joint's ball is as thick as the thickest limb that meets it, so
+    limbs join like capsules. A head joint (see `head_center_m`) has no ball;
+    its head is drawn apart.
+    """
+    height = figure_height_m(skeleton)
+    radii = np.full(skeleton.n_joints, 0.02 * height * radius_scale)
+    for spec in limb_specs(skeleton, radius_scale=radius_scale):
+        for j in (spec.parent, spec.child):
+            if j >= 0:
+                radii[j] = max(radii[j], spec.radius_m)
+    return radii
+
+
+def _is_head(skeleton: Skeleton, joint: int) -> bool:
+    low = skeleton.joint_names[joint].lower()
+    return "head" in low and not low.endswith("end") and bool(skeleton.children(joint))
+
+
+def head_spheres_m(skeleton: Skeleton) -> list[tuple[int, NDArray[np.float64], float]]:
+    """Heads: ``(joint, centre in the joint's frame, radius)`` for each head joint.
+
+    A head joint is named ``*head*`` (not an ``*_end`` tip) and has children;
+    instead of limbs to them it gets one ball centred half-way to its
+    furthest child and reaching from the joint to that child (the top of the
+    skull in the library's skeleton).
+    """
+    out = []
+    for j in range(skeleton.n_joints):
+        if not _is_head(skeleton, j):
+            continue
+        offs = skeleton.offsets_m[list(skeleton.children(j))]
+        far = offs[int(np.argmax(np.linalg.norm(offs, axis=1)))]
+        reach = float(np.linalg.norm(far))
+        if reach < 1e-3:
+            continue
+        out.append((j, _readonly(far / 2.0), 0.55 * reach))
+    return out
+
+
+@dataclass(frozen=True)
+class Framing:
+    """Camera placement that shows a set of points.
+
+    Attributes
+    ----------
+    target_m : ndarray, shape (3,)
+        Centre of the points' bounding box, looked at.
+    camera_m : ndarray, shape (3,)
+        Camera position: in front (+z) and slightly above the target.
+    extent_m : float
+        Largest half-size of the box.
+    """
+
+    target_m: NDArray[np.float64]
+    camera_m: NDArray[np.float64]
+    extent_m: float
+
+
+def frame_figure(
+    points_m: NDArray[np.float64],
+    *,
+    fov_deg: float = 35.0,
+    aspect: float = 1.0,
+    margin: float = 1.15,
+) -> Framing:
+    """Place a camera facing -z so that every point is in view.
+
+    Parameters
+    ----------
+    points_m : array_like, shape (..., 3)
+    fov_deg : float
+        Vertical field of view of the perspective camera.
+    aspect : float
+        Width over height of the view.
+    margin : float
+        Extra room around the box (1.15 is 15 %).
+
+    Returns
+    -------
+    Framing
+    """
+    pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 3)
+    if pts.shape[0] == 0 or not np.all(np.isfinite(pts)):
+        raise ValueError(f"expected finite points of shape (..., 3), got {np.shape(points_m)}")
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    center = (lo + hi) / 2.0
+    half = np.maximum((hi - lo) / 2.0, 1e-3)
+    tan_v = np.tan(np.radians(fov_deg) / 2.0)
+    tan_h = tan_v * aspect
+    # Distance from the box's front face at which its height and width fit.
+    dist = margin * max(half[1] / tan_v, half[0] / tan_h) + half[2]
+    camera = center + np.array([0.0, 0.18 * dist, dist])
+    return Framing(_readonly(center), _readonly(camera), float(half.max()))
+
+
+# -- widget part ---------------------------------------------------------------
+
+_CONDUCTOR_ESM = (Path(__file__).with_name("avatar.js")).read_text(encoding="utf-8")
+
+
+def _widgets():
+    """Import the widget libraries only when a view is made."""
+    import anywidget
+    import ipywidgets
+    import pythreejs
+    import traitlets
+
+    return anywidget, ipywidgets, pythreejs, traitlets
+
+
+class _Rig:
+    """One figure: bones, limbs and joint spheres under a root group."""
+
+    def __init__(
+        self, three, skeleton: Skeleton, material, *, name: str, radius_scale: float = 1.0
+    ) -> None:
+        self.bones = []
+        names = bone_names(skeleton)
+        for j, bname in enumerate(names):
+            bone = three.Bone(
+                name=bname,
+                position=tuple(float(c) for c in skeleton.offsets_m[j]),
+            )
+            self.bones.append(bone)
+        self._rest_position = tuple(float(c) for c in skeleton.offsets_m[0])
+        kids: list[list] = [[] for _ in names]
+        for j, p in enumerate(skeleton.parents):
+            if p >= 0:
+                kids[p].append(self.bones[j])
+        cyl = _shared(three, "cylinder")
+        ball = _shared(three, "sphere")
+        for spec in limb_specs(skeleton, radius_scale=radius_scale):
+            if spec.child < 0:
+                end = tuple(float(c) for c in 2.0 * spec.center_m)
+                kids[spec.parent].append(
+                    three.Mesh(ball, material, position=end, scale=(spec.radius_m,) * 3)
+                )
+            kids[spec.parent].append(
+                three.Mesh(
+                    cyl,
+                    material,
+                    position=tuple(float(c) for c in spec.center_m),
+                    quaternion=tuple(float(c) for c in spec.quaternion),
+                    scale=(spec.radius_m, spec.length_m, spec.radius_m),
+                )
+            )
+        heads = {j for j, _, _ in head_spheres_m(skeleton)}
+        for j, r in enumerate(joint_radii_m(skeleton, radius_scale=radius_scale)):
+            if j not in heads:
+                kids[j].append(three.Mesh(ball, material, scale=(float(r),) * 3))
+        for j, center, r in head_spheres_m(skeleton):
+            kids[j].append(
+                three.Mesh(
+                    ball,
+                    material,
+                    position=tuple(float(c) for c in center),
+                    scale=(r * radius_scale, r * radius_scale * 1.1, r * radius_scale),
+                )
+            )
+        for j, bone in enumerate(self.bones):
+            bone.children = tuple(kids[j])
+        self.root = three.Group(name=name, children=(self.bones[0],))
+        self.mixer = three.AnimationMixer(self.root)
+
+    def place(self, offset_m: Sequence[float]) -> None:
+        self.root.position = tuple(float(c) for c in offset_m)
+
+
+_SHARED: dict[str, object] = {}
+
+
+def _shared(three, kind: str):
+    """Unit geometries shared by every limb and joint (one widget each)."""
+    if kind not in _SHARED or getattr(_SHARED[kind], "comm", None) is None:
+        if kind == "cylinder":
+            _SHARED[kind] = three.CylinderBufferGeometry(
+                radiusTop=1.0, radiusBottom=1.0, height=1.0, radialSegments=14
+            )
+        else:
+            _SHARED[kind] = three.SphereBufferGeometry(
+                radius=1.0, widthSegments=18, heightSegments=12
+            )
+    return _SHARED[kind]
+
+
+class _Clip:
+    """An AnimationClip with its action on one rig."""
+
+    def __init__(self, three, arrays: ClipArrays, rig: _Rig, *, loop: bool) -> None:
+        tracks = []
+        for tname, vals in zip(arrays.track_names, arrays.values, strict=True):
+            kind = (
+                three.QuaternionKeyframeTrack
+                if tname.endswith(".quaternion")
+                else (three.VectorKeyframeTrack)
+            )
+            tracks.append(kind(name=tname, times=arrays.times_s, values=vals))
+        self.tracks = tracks
+        self.arrays = arrays
+        self.clip = three.AnimationClip(name=arrays.name, duration=arrays.duration_s, tracks=tracks)
+        self.action = three.AnimationAction(
+            rig.mixer,
+            self.clip,
+            rig.root,
+            loop="LoopRepeat" if loop else "LoopOnce",
+            clampWhenFinished=True,
+        )
+
+    def widgets(self) -> list:
+        return [self.action, self.clip, *self.tracks]
+
+    def close(self) -> None:
+        for w in self.widgets():
+            w.close()
+
+
+class AvatarView:
+    """A skeleton shown as a figure that plays motions.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+        The figure; y up, facing +z (the library's conventions).
+    width_px, height_px : int
+        Size of the 3D view.
+    ghosts : {"overlay", "beside"}
+        Where prototype ghosts stand: on the result figure, or in a row to
+        its right.
+    loop : bool
+        Initial state of the loop control.
+
+    Attributes
+    ----------
+    widget : ipywidgets.VBox
+        Display this: the 3D view above the controls.
+    motion : Motion or None
+        The motion on show.
+
+    Examples
+    --------
+    >>> view = AvatarView(library.skeleton)            # doctest: +SKIP
+    >>> view.show_motion(motion, prototypes=protos)    # doctest: +SKIP
+    >>> view.widget                                    # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        skeleton: Skeleton,
+        *,
+        width_px: int = 480,
+        height_px: int = 420,
+        ghosts: str = "overlay",
+        loop: bool = True,
+    ) -> None:
+        if not isinstance(skeleton, Skeleton):
+            raise TypeError(f"expected a Skeleton, got {type(skeleton).__name__}")
+        if ghosts not in ("overlay", "beside"):
+            raise ValueError(f"ghosts must be 'overlay' or 'beside', got {ghosts!r}")
+        anywidget, w, three, traitlets = _widgets()
+        self._three = three
+        self._w = w
+        self.skeleton = skeleton
+        self.motion: Motion | None = None
+        self.prototypes: PrototypeSet | None = None
+        self._ghost_layout = ghosts
+        self._height_m = figure_height_m(skeleton)
+        self._width_m = float(np.ptp(_rest_positions(skeleton)[:, 0])) + 0.2 * self._height_m
+        self._aspect = width_px / height_px
+
+        self._result_material = three.MeshLambertMaterial(color=RESULT_COLOR)
+        self.result = _Rig(three, skeleton, self._result_material, name="result")
+        self._ghost_materials = [
+            three.MeshLambertMaterial(
+                color=c, transparent=True, opacity=GHOST_OPACITY, depthWrite=False
+            )
+            for c in GHOST_COLORS
+        ]
+        self._ghosts: list[_Rig] = []
+        self._clip: _Clip | None = None
+        self._ghost_clips: list[_Clip] = []
+        self._ghost_key: tuple | None = None
+        self._retired: list[_Clip] = []
+        self._token = 0
+        self._playing = False
+        self._quiet = False
+        self.first_frames: list[dict] = []
+        self._first_frame_callbacks: list[Callable[[dict], None]] = []
+
+        floor = three.GridHelper(
+            size=4.0 * self._height_m, divisions=16, colorCenterLine="#8a8a8a", colorGrid="#c9c9c9"
+        )
+        rest = _rest_positions(skeleton)
+        # The ground (y = 0) under a figure that stands above it; else its feet.
+        floor.position = (0.0, min(0.0, float(rest[:, 1].min())), 0.0)
+        self._floor = floor
+        fr = frame_figure(rest, aspect=self._aspect)
+        self.camera = three.PerspectiveCamera(
+            fov=35,
+            aspect=self._aspect,
+            near=0.01,
+            far=100.0 * self._height_m,
+            position=tuple(fr.camera_m),
+        )
+        key = three.DirectionalLight(color="#ffffff", intensity=0.6, position=(1.5, 3.0, 2.5))
+        fill = three.DirectionalLight(color="#ffffff", intensity=0.25, position=(-2.0, 1.0, -1.0))
+        self._static = (
+            floor,
+            self.camera,
+            key,
+            fill,
+            three.AmbientLight(color="#ffffff", intensity=0.4),
+        )
+        self.scene = three.Scene(children=(self.result.root, *self._static), background="#f4f2ee")
+        self.controls = three.OrbitControls(controlling=self.camera, target=tuple(fr.target_m))
+        self.camera.lookAt(tuple(fr.target_m))
+        self.renderer = three.Renderer(
+            scene=self.scene,
+            camera=self.camera,
+            controls=[self.controls],
+            width=width_px,
+            height=height_px,
+            antialias=True,
+        )
+        self.conductor = _make_conductor(anywidget, traitlets)
+        self.conductor.on_msg(self._on_frontend_msg)
+
+        self.play_button = w.ToggleButton(
+            value=False,
+            description="Play",
+            icon="play",
+            tooltip="Play or pause",
+            layout=w.Layout(width="90px"),
+        )
+        self.loop_box = w.Checkbox(
+            value=bool(loop), description="Loop", indent=False, layout=w.Layout(width="70px")
+        )
+        self.time_slider = w.FloatSlider(
+            value=0.0,
+            min=0.0,
+            max=1.0,
+            step=0.02,
+            description="time (s)",
+            readout_format=".2f",
+            continuous_update=True,
+            layout=w.Layout(width="300px"),
+        )
+        self.ghost_box = w.Checkbox(
+            value=True, description="Prototypes", indent=False, layout=w.Layout(width="110px")
+        )
+        self.info = w.HTML(value="<i>no motion yet</i>")
+        self.legend = w.HTML(value="")
+        self.play_button.observe(self._on_play_button, names="value")
+        self.loop_box.observe(self._on_loop, names="value")
+        self.time_slider.observe(self._on_scrub, names="value")
+        self.ghost_box.observe(self._on_ghost_toggle, names="value")
+        self.widget = w.VBox(
+            [
+                self.renderer,
+                w.HBox([self.play_button, self.loop_box, self.time_slider, self.ghost_box]),
+                self.info,
+                self.legend,
+                self.conductor,
+            ]
+        )
+
+    # -- public --------------------------------------------------------------
+
+    def show_motion(
+        self,
+        motion: Motion,
+        prototypes: PrototypeSet | None = None,
+        *,
+        name: str = "result",
+        autoplay: bool = True,
+    ) -> None:
+        """Put a motion on the figure (and prototypes as ghosts) and play it.
+
+        Cheap to call again: the figures are built once; a new motion only
+        makes its clip (one track per joint), and the ghosts' clips are kept
+        while the same prototype set is shown (only their rates change).
+
+        Parameters
+        ----------
+        motion : Motion
+            On the skeleton's joints.
+        prototypes : PrototypeSet, optional
+            Shown as ghosts (toggle with the Prototypes box), each played at
+            the rate that keeps it in phase with `motion`.
+        name : str
+            Clip name, shown under the view.
+        autoplay : bool
+            Start playing from the beginning; otherwise show the first frame.
+        """
+        arrays = clip_arrays(self.skeleton, motion, name=name)
+        if prototypes is not None:
+            if not isinstance(prototypes, PrototypeSet):
+                raise TypeError(
+                    f"expected prototypes as a PrototypeSet, got {type(prototypes).__name__}"
+                )
+            _joint_map(self.skeleton, prototypes[prototypes.vertices[0]])
+        three = self._three
+        old = [self._clip] if self._clip is not None else []
+        # Close what was retired a call ago: its stop message has reached the
+        # browser by now, so closing cannot race with it.
+        for c in self._retired:
+            c.close()
+        self._retired = list(old)
+        self._clip = _Clip(three, arrays, self.result, loop=self.loop_box.value)
+        self.motion = motion
+        stop_ids = [c.action.model_id for c in old]
+        stop_ids += self._set_prototypes(prototypes)
+        self._update_framing()
+        duration = max(arrays.duration_s, 1e-3)
+        self._quiet = True
+        try:
+            # One message: a slider view told its new range alone sends its
+            # old value back, which would read as a user's scrub.
+            with self.time_slider.hold_sync():
+                self.time_slider.value = 0.0
+                self.time_slider.max = duration
+                self.time_slider.step = max(motion.frame_time_s, duration / 500)
+        finally:
+            self._quiet = False
+        self._token += 1
+        self.info.value = f"<b>{name}</b>: {motion.n_frames} frames, {motion.duration_s:.2f} s" + (
+            f"; prototypes of <b>{prototypes.name}</b> ({', '.join(prototypes.axes)})"
+            if prototypes is not None
+            else ""
+        )
+        if autoplay:
+            self._playing = True
+            self._send_run(time_s=0.0, stop=stop_ids)
+        else:
+            self._playing = False
+            self._send({"type": "stop", "actions": stop_ids})
+            self._send_seek(0.0)
+        self._sync_button()
+
+    def play(self) -> None:
+        """Play from the scrub position (from the start if at the end)."""
+        if self._clip is None:
+            return
+        t = self.time_slider.value
+        if t >= self.time_slider.max - 1e-6:
+            t = 0.0
+        self._playing = True
+        self._send_run(time_s=t, stop=[])
+        self._sync_button()
+
+    def pause(self) -> None:
+        """Pause every figure where it is; the scrub bar moves there."""
+        self._playing = False
+        self._send({"type": "pause", "actions": self._action_ids()})
+        self._sync_button()
+
+    def seek(self, time_s: float) -> None:
+        """Pause and show the pose at `time_s` (clipped to the motion)."""
+        if self._clip is None:
+            return
+        t = float(np.clip(time_s, 0.0, self._clip.arrays.duration_s))
+        self._playing = False
+        self._quiet = True
+        try:
+            self.time_slider.value = t
+        finally:
+            self._quiet = False
+        self._send_seek(t)
+        self._sync_button()
+
+    @property
+    def loop(self) -> bool:
+        return bool(self.loop_box.value)
+
+    @loop.setter
+    def loop(self, value: bool) -> None:
+        self.loop_box.value = bool(value)
+
+    @property
+    def playing(self) -> bool:
+        return self._playing
+
+    @property
+    def clip(self):
+        """The result's pythreejs AnimationClip (None before a motion)."""
+        return None if self._clip is None else self._clip.clip
+
+    @property
+    def action(self):
+        """The result's pythreejs AnimationAction (None before a motion)."""
+        return None if self._clip is None else self._clip.action
+
+    @property
+    def ghost_actions(self) -> list:
+        return [c.action for c in self._ghost_clips]
+
+    def on_first_frame(self, callback: Callable[[dict], None]) -> None:
+        """Call ``callback(report)`` when the browser draws a new clip's first frame.
+
+        The report has ``token`` (counts `show_motion` calls), ``name`` and
+        ``frame_ms`` (the browser's ``performance.now()`` at that frame).
+        """
+        self._first_frame_callbacks.append(callback)
+
+    def close(self) -> None:
+        """Close every widget of the view."""
+        for c in [*self._retired, *self._ghost_clips, *([self._clip] if self._clip else [])]:
+            c.close()
+        self.widget.close()
+        self.renderer.close()
+
+    # -- internals -------------------------------------------------------------
+
+    def _set_prototypes(self, prototypes: PrototypeSet | None) -> list[str]:
+        """Make or reuse ghost clips; returns ids of actions to stop."""
+        three = self._three
+        stop: list[str] = []
+        key = None if prototypes is None else id(prototypes)
+        if key != self._ghost_key:
+            stop = [c.action.model_id for c in self._ghost_clips]
+            self._retired.extend(self._ghost_clips)
+            self._ghost_clips = []
+            self.prototypes = prototypes
+            self._ghost_key = key
+            if prototypes is not None:
+                verts = prototypes.vertices
+                while len(self._ghosts) < len(verts):
+                    k = len(self._ghosts)
+                    mat = self._ghost_materials[k % len(self._ghost_materials)]
+                    self._ghosts.append(
+                        _Rig(three, self.skeleton, mat, name=f"ghost{k}", radius_scale=0.8)
+                    )
+                for k, v in enumerate(verts):
+                    arr = clip_arrays(self.skeleton, prototypes[v], name=_vertex_label(v))
+                    self._ghost_clips.append(
+                        _Clip(three, arr, self._ghosts[k], loop=self.loop_box.value)
+                    )
+                self._place_ghosts()
+                self.legend.value = _legend_html(prototypes)
+            else:
+                self.legend.value = ""
+        if prototypes is not None and self.motion is not None:
+            scales = ghost_time_scales(prototypes, max(self.motion.duration_s, 1e-6))
+            for c, s in zip(self._ghost_clips, scales, strict=True):
+                c.action.timeScale = float(s)
+        self._show_ghosts()
+        return stop
+
+    def _place_ghosts(self) -> None:
+        n = len(self._ghost_clips)
+        for k, rig in enumerate(self._ghosts):
+            if self._ghost_layout == "beside" and k < n:
+                rig.place(((k + 1) * self._width_m, 0.0, 0.0))
+            else:
+                rig.place((0.0, 0.0, 0.0))
+
+    def _show_ghosts(self) -> None:
+        n = len(self._ghost_clips) if self.ghost_box.value else 0
+        children = (self.result.root, *(g.root for g in self._ghosts[:n]), *self._static)
+        if tuple(self.scene.children) != children:
+            self.scene.children = children
+
+    def _update_framing(self) -> None:
+        pts = [self.skeleton.positions_m(self.motion.rotations, self.motion.root_translation_m)]
+        if self._ghost_layout == "beside" and self._ghost_clips and self.ghost_box.value:
+            rest = _rest_positions(self.skeleton)
+            for rig in self._ghosts[: len(self._ghost_clips)]:
+                pts.append(rest + np.array(rig.root.position))
+        pts_all = np.concatenate([p.reshape(-1, 3) for p in pts])
+        fr = frame_figure(pts_all, aspect=self._aspect)
+        self.camera.position = tuple(float(c) for c in fr.camera_m)
+        self.controls.target = tuple(float(c) for c in fr.target_m)
+        self.camera.lookAt(tuple(float(c) for c in fr.target_m))
+
+    def _action_ids(self) -> list[str]:
+        ids = [] if self._clip is None else [self._clip.action.model_id]
+        if self.ghost_box.value:
+            ids += [c.action.model_id for c in self._ghost_clips]
+        return ids
+
+    def _send(self, msg: dict) -> None:
+        self.conductor.send(msg)
+
+    def _send_run(self, *, time_s: float, stop: list[str]) -> None:
+        self._send(
+            {
+                "type": "run",
+                "stop": stop,
+                "actions": self._action_ids(),
+                "time_s": float(time_s),
+                "token": self._token,
+                "name": self._clip.arrays.name if self._clip else "",
+            }
+        )
+
+    def _send_seek(self, time_s: float) -> None:
+        self._send({"type": "seek", "actions": self._action_ids(), "time_s": float(time_s)})
+
+    def _sync_button(self) -> None:
+        self._quiet = True
+        try:
+            self.play_button.value = self._playing
+            self.play_button.description = "Pause" if self._playing else "Play"
+            self.play_button.icon = "pause" if self._playing else "play"
+        finally:
+            self._quiet = False
+
+    def _on_play_button(self, change) -> None:
+        if self._quiet:
+            return
+        if change["new"]:
+            self.play()
+        else:
+            self.pause()
+
+    def _on_loop(self, change) -> None:
+        mode = "LoopRepeat" if change["new"] else "LoopOnce"
+        for c in [self._clip, *self._ghost_clips]:
+            if c is not None:
+                c.action.loop = mode
+
+    def _on_scrub(self, change) -> None:
+        if self._quiet:
+            return
+        self.seek(change["new"])
+
+    def _on_ghost_toggle(self, change) -> None:
+        if change["new"] or not self._ghost_clips:
+            self._show_ghosts()
+            if self._ghost_clips and self._clip is not None:
+                if self._playing:
+                    self._send_run(time_s=self.time_slider.value, stop=[])
+                else:
+                    self._send_seek(self.time_slider.value)
+        else:
+            self._send(
+                {
+                    "type": "pause",
+                    "actions": [c.action.model_id for c in self._ghost_clips],
+                    "quiet": True,
+                }
+            )
+            self._show_ghosts()
+        if self.motion is not None:
+            self._update_framing()
+
+    def _on_frontend_msg(self, _widget, content, _buffers) -> None:
+        kind = content.get("type") if isinstance(content, dict) else None
+        if kind == "ready":
+            # A page (re)connected: replay the current state.
+            if self._clip is None:
+                return
+            if self._playing:
+                self._send_run(time_s=0.0, stop=[])
+            else:
+                self._send_seek(self.time_slider.value)
+        elif kind == "paused":
+            t = content.get("time_s")
+            if isinstance(t, int | float) and self._clip is not None:
+                self._quiet = True
+                try:
+                    self.time_slider.value = float(np.clip(t, 0.0, self._clip.arrays.duration_s))
+                finally:
+                    self._quiet = False
+        elif kind == "finished":
+            self._playing = False
+            self._sync_button()
+            self._quiet = True
+            try:
+                self.time_slider.value = self.time_slider.max
+            finally:
+                self._quiet = False
+        elif kind == "first_frame":
+            report = {k: content.get(k) for k in ("token", "name", "frame_ms")}
+            self.first_frames.append(report)
+            del self.first_frames[:-50]
+            for cb in self._first_frame_callbacks:
+                cb(report)
+
+
+def _vertex_label(v: Vertex) -> str:
+    return "(" + ", ".join(str(c) for c in v) + ")"
+
+
+def _legend_html(prototypes: PrototypeSet) -> str:
+    def swatch(color: str, text: str) -> str:
+        return (
+            f'<span style="white-space:nowrap"><span style="color:{color};font-weight:bold">'
+            f"&#9632;</span>&nbsp;{text}</span>"
+        )
+
+    items = [swatch(RESULT_COLOR, "result")]
+    for k, v in enumerate(prototypes.vertices):
+        items.append(swatch(GHOST_COLORS[k % len(GHOST_COLORS)], _vertex_label(v)))
+    axes = ", ".join(prototypes.axes) or "no axes"
+    return f"<small>prototypes at ({axes}): " + " &nbsp; ".join(items) + "</small>"
+
+
+_CONDUCTOR_CLASS = None
+
+
+def _make_conductor(anywidget, traitlets):
+    global _CONDUCTOR_CLASS
+    if _CONDUCTOR_CLASS is None:
+
+        class AvatarConductor(anywidget.AnyWidget):
+            """Starts, pauses and seeks pythreejs actions once they exist in the browser."""
+
+            _esm = _CONDUCTOR_ESM
+
+        _CONDUCTOR_CLASS = AvatarConductor
+    return _CONDUCTOR_CLASS(layout={"display": "none"})
