@@ -1,0 +1,334 @@
+"""The avatar's pure keyframe/geometry code and its widget's Python side (no browser)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gesturelab import Motion, PrototypeSet, Skeleton, Synthesizer, quat
+from gesturelab.data import load_library
+from gesturelab.display.avatar import (
+    AvatarView,
+    bone_names,
+    clip_arrays,
+    frame_figure,
+    ghost_time_scales,
+    head_spheres_m,
+    joint_radii_m,
+    limb_specs,
+)
+
+pytest.importorskip("pythreejs")
+
+
+@pytest.fixture(scope="module")
+def library():
+    return load_library()
+
+
+@pytest.fixture(scope="module")
+def skeleton(library):
+    return library.skeleton
+
+
+def _mid(protos: PrototypeSet) -> list[float]:
+    return [0.5] * protos.n_axes
+
+
+def _random_motion(skeleton: Skeleton, frames: int, seed: int, *, trans: bool = False) -> Motion:
+    rng = np.random.default_rng(seed)
+    rotvec = np.cumsum(rng.normal(scale=0.05, size=(frames, skeleton.n_joints, 3)), axis=0)
+    tr = rng.normal(scale=0.01, size=(frames, 3)) if trans else None
+    return Motion(skeleton.joint_names, quat.quat_from_rotvec(rotvec), 0.02, tr)
+
+
+# -- pure part -------------------------------------------------------------------
+
+
+def test_bone_names_are_safe_for_three_track_paths_and_unique():
+    sk = Skeleton(
+        ("mixamorig:Hips", "mixamorig.Spine", "a/b", "a_b"),
+        (-1, 0, 1, 1),
+        np.ones((4, 3)),
+    )
+    names = bone_names(sk)
+    assert names[:3] == ("mixamorig_Hips", "mixamorig_Spine", "a_b")
+    assert names[3] == "a_b_3"
+    assert all(not set(n) & set(".:/[] ") for n in names)
+
+
+def test_clip_arrays_match_the_motion(skeleton):
+    motion = _random_motion(skeleton, 40, seed=1)
+    arr = clip_arrays(skeleton, motion, name="m")
+    assert arr.name == "m"
+    assert arr.duration_s == pytest.approx(motion.duration_s)
+    assert arr.times_s.dtype == np.float32
+    np.testing.assert_allclose(arr.times_s, motion.times_s, rtol=0, atol=1e-6)
+    assert arr.track_names == tuple(f"{b}.quaternion" for b in bone_names(skeleton))
+    assert arr.joints == tuple(range(skeleton.n_joints))
+    for k, vals in enumerate(arr.values):
+        assert vals.shape == (motion.n_frames * 4,)
+        q = vals.reshape(-1, 4).astype(np.float64)
+        # Same rotations as the motion (x, y, z, w kept), only sign-continuous.
+        np.testing.assert_allclose(quat.angle_between(q, motion.rotations[:, k]), 0.0, atol=1e-3)
+        assert np.all(np.sum(q[1:] * q[:-1], axis=-1) >= 0.0)
+        assert not vals.flags.writeable
+
+
+def test_clip_arrays_keep_xyzw_order_exactly_for_a_continuous_motion(skeleton):
+    rot = quat.identity((3, skeleton.n_joints))
+    rot[:, 2] = [[0.0, 0.0, np.sin(a / 2), np.cos(a / 2)] for a in (0.0, 0.3, 0.6)]
+    motion = Motion(skeleton.joint_names, rot, 0.5)
+    arr = clip_arrays(skeleton, motion)
+    np.testing.assert_allclose(arr.values[2].reshape(3, 4), rot[:, 2], atol=1e-7)
+    np.testing.assert_array_equal(arr.times_s, [0.0, 0.5, 1.0])
+    assert arr.duration_s == 1.0
+
+
+def test_clip_arrays_follow_the_motion_joint_order_and_root_translation(skeleton):
+    base = _random_motion(skeleton, 10, seed=2, trans=True)
+    order = list(reversed(range(skeleton.n_joints)))
+    motion = Motion(
+        tuple(skeleton.joint_names[j] for j in order),
+        base.rotations[:, order],
+        base.frame_time_s,
+        base.root_translation_m,
+    )
+    arr = clip_arrays(skeleton, motion)
+    names = bone_names(skeleton)
+    assert arr.joints == tuple(order)
+    assert arr.track_names[:-1] == tuple(f"{names[j]}.quaternion" for j in order)
+    assert arr.track_names[-1] == f"{names[0]}.position"
+    pos = arr.values[-1].reshape(-1, 3)
+    np.testing.assert_allclose(pos, skeleton.offsets_m[0] + base.root_translation_m, atol=1e-6)
+
+
+def test_clip_arrays_reject_unknown_joints_and_wrong_types(skeleton):
+    motion = Motion(("hips", "tail"), quat.identity((2, 2)), 0.02)
+    with pytest.raises(ValueError, match=r"motion joints \['tail'\] are not in the skeleton"):
+        clip_arrays(skeleton, motion)
+    with pytest.raises(TypeError, match="expected a Motion, got ndarray"):
+        clip_arrays(skeleton, np.zeros((2, 16, 4)))
+
+
+def test_ghost_time_scales_make_every_prototype_span_the_result(library):
+    protos = library["wave"].prototypes
+    synth = Synthesizer(protos)
+    result = synth({"size": 0.3, "speed": 0.8, "force": 0.5})
+    scales = ghost_time_scales(protos, result.duration_s)
+    for v, s in zip(protos.vertices, scales, strict=True):
+        assert protos[v].duration_s / s == pytest.approx(result.duration_s)
+    with pytest.raises(ValueError, match="expected a positive duration_s, got 0"):
+        ghost_time_scales(protos, 0)
+
+
+def test_limbs_run_from_each_joint_to_its_child(skeleton):
+    specs = [s for s in limb_specs(skeleton) if s.child >= 0]
+    children = {s.child for s in specs}
+    heads = {j for j, _, _ in head_spheres_m(skeleton)}
+    expected = {
+        j for j, p in enumerate(skeleton.parents)
+        if p >= 0 and p not in heads and np.linalg.norm(skeleton.offsets_m[j]) > 1e-3
+    }
+    assert children == expected
+    for s in specs:
+        off = skeleton.offsets_m[s.child]
+        np.testing.assert_allclose(2 * s.center_m, off, atol=1e-12)
+        tip = quat.rotate_vectors(s.quaternion, [0.0, s.length_m, 0.0])
+        np.testing.assert_allclose(tip, off, atol=1e-9)
+
+
+def test_figure_proportions(skeleton):
+    by_child = {s.child: s.radius_m for s in limb_specs(skeleton) if s.child >= 0}
+    j = skeleton.index
+    # Trunk thicker than an arm, an arm thicker than the hand.
+    assert by_child[j("chest")] > 2 * by_child[j("left_forearm")]
+    assert by_child[j("left_forearm")] > by_child[j("left_hand_end")]
+    # The rib cage limb (child -1) hangs from the chest.
+    assert [s.parent for s in limb_specs(skeleton) if s.child < 0] == [j("chest")]
+    (head, center, radius), = head_spheres_m(skeleton)
+    assert head == j("head")
+    assert 0.08 < radius < 0.15
+    np.testing.assert_allclose(center, skeleton.offsets_m[j("head_end")] / 2)
+    radii = joint_radii_m(skeleton)
+    assert radii[j("chest")] == pytest.approx(by_child[j("chest")])
+    ghost = limb_specs(skeleton, radius_scale=0.8)
+    assert ghost[0].radius_m == pytest.approx(0.8 * limb_specs(skeleton)[0].radius_m)
+
+
+@pytest.mark.parametrize("aspect", [1.0, 0.5, 2.0])
+def test_framing_keeps_every_point_in_view(skeleton, aspect):
+    motion = _random_motion(skeleton, 30, seed=3)
+    pts = skeleton.positions_m(motion.rotations).reshape(-1, 3)
+    fr = frame_figure(pts, fov_deg=35.0, aspect=aspect)
+    fwd = fr.target_m - fr.camera_m
+    fwd /= np.linalg.norm(fwd)
+    right = np.cross(fwd, [0.0, 1.0, 0.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, fwd)
+    rel = pts - fr.camera_m
+    depth = rel @ fwd
+    assert np.all(depth > 0)
+    tan_v = np.tan(np.radians(35.0) / 2)
+    assert np.all(np.abs(rel @ up) / depth < tan_v)
+    assert np.all(np.abs(rel @ right) / depth < tan_v * aspect)
+    # ...and the figure fills a fair part of it in its limiting direction.
+    fill = max(np.max(np.abs(rel @ up) / depth) / tan_v,
+               np.max(np.abs(rel @ right) / depth) / (tan_v * aspect))
+    assert fill > 0.6
+    with pytest.raises(ValueError, match=r"expected finite points of shape \(\.\.\., 3\)"):
+        frame_figure(np.full((2, 3), np.nan))
+
+
+# -- the widget, without a browser --------------------------------------------------
+
+
+class _Sent:
+    def __init__(self, view):
+        self.messages: list[dict] = []
+        view.conductor.send = self.messages.append
+
+    def last(self, kind):
+        return [m for m in self.messages if m["type"] == kind][-1]
+
+
+@pytest.fixture()
+def view(skeleton):
+    v = AvatarView(skeleton)
+    yield v
+    v.close()
+
+
+def test_show_motion_builds_a_clip_of_quaternion_tracks(view, skeleton, library):
+    import pythreejs as three
+
+    motion = Synthesizer(library["nod"].prototypes)(_mid(library["nod"].prototypes))
+    sent = _Sent(view)
+    view.show_motion(motion, name="nod")
+    clip = view.clip
+    assert clip.duration == pytest.approx(motion.duration_s)
+    assert [t.name for t in clip.tracks] == [f"{b}.quaternion" for b in bone_names(skeleton)]
+    assert all(isinstance(t, three.QuaternionKeyframeTrack) for t in clip.tracks)
+    arr = clip_arrays(skeleton, motion)
+    for track, vals in zip(clip.tracks, arr.values, strict=True):
+        np.testing.assert_array_equal(track.times, arr.times_s)
+        np.testing.assert_array_equal(track.values, vals)
+    # Track targets exist: every bone of the result figure carries its name.
+    assert [b.name for b in view.result.bones] == list(bone_names(skeleton))
+    assert view.action.clip is clip and view.action.localRoot is view.result.root
+    run = sent.last("run")
+    assert run["actions"] == [view.action.model_id] and run["time_s"] == 0.0
+    assert view.playing and view.time_slider.max == pytest.approx(motion.duration_s)
+
+
+def test_swapping_motions_repeatedly_retires_old_clips(view, library):
+    synth = Synthesizer(library["wave"].prototypes)
+    sent = _Sent(view)
+    actions, ids = [], []
+    for k in range(6):
+        view.show_motion(synth([k / 5, 0.5, 0.5]))
+        actions.append(view.action)
+        ids.append(view.action.model_id)
+        if k:
+            assert sent.last("run")["stop"] == [ids[k - 1]]
+        assert view.clip.duration == pytest.approx(view.motion.duration_s)
+    assert len(set(ids)) == 6
+    # Clips two or more generations old are closed; the previous one waits.
+    assert all(a.comm is None for a in actions[:-2])
+    assert actions[-2].comm is not None and actions[-1].comm is not None
+
+
+def test_ghosts_play_in_phase_and_are_reused_for_the_same_set(view, library):
+    protos = library["wave"].prototypes
+    synth = Synthesizer(protos)
+    sent = _Sent(view)
+    m1 = synth([0.2, 0.9, 0.4])
+    view.show_motion(m1, protos)
+    ghosts = list(view.ghost_actions)
+    assert len(ghosts) == 8
+    for a, v in zip(ghosts, protos.vertices, strict=True):
+        assert a.clip.duration == pytest.approx(protos[v].duration_s)
+        assert a.timeScale == pytest.approx(protos[v].duration_s / m1.duration_s)
+    assert sent.last("run")["actions"] == [view.action.model_id] + [a.model_id for a in ghosts]
+    roots = [c for c in view.scene.children if c.name.startswith("ghost")]
+    assert len(roots) == 8
+    m2 = synth([0.9, 0.1, 0.4])
+    view.show_motion(m2, protos)
+    assert [a.model_id for a in view.ghost_actions] == [a.model_id for a in ghosts]
+    assert ghosts[0].timeScale == pytest.approx(protos[(0, 0, 0)].duration_s / m2.duration_s)
+    # Another gesture: new ghost clips, old ones stopped, extra figures hidden.
+    bow = library["bow"].prototypes
+    view.show_motion(Synthesizer(bow)(_mid(bow)), bow)
+    assert len(view.ghost_actions) == 4
+    assert set(sent.last("run")["stop"]) >= {a.model_id for a in ghosts}
+    assert len([c for c in view.scene.children if c.name.startswith("ghost")]) == 4
+    view.ghost_box.value = False
+    assert not [c for c in view.scene.children if c.name.startswith("ghost")]
+    assert sent.last("pause")["actions"] == [a.model_id for a in view.ghost_actions]
+
+
+def test_controls_send_play_pause_and_seek(view, library):
+    motion = Synthesizer(library["nod"].prototypes)(_mid(library["nod"].prototypes))
+    sent = _Sent(view)
+    view.show_motion(motion, autoplay=False)
+    assert not view.playing and sent.last("seek")["time_s"] == 0.0
+    view.time_slider.value = 0.4
+    assert sent.last("seek") == {"type": "seek", "actions": [view.action.model_id], "time_s": 0.4}
+    view.play_button.value = True
+    assert view.playing and sent.last("run")["time_s"] == pytest.approx(0.4)
+    view.play_button.value = False
+    assert not view.playing and sent.messages[-1]["type"] == "pause"
+    view.loop = False
+    assert view.action.loop == "LoopOnce"
+    view.loop = True
+    assert view.action.loop == "LoopRepeat"
+    view.seek(99.0)
+    assert view.time_slider.value == pytest.approx(motion.duration_s, abs=view.time_slider.step)
+    # Play from the end starts again.
+    view.play()
+    assert sent.last("run")["time_s"] == 0.0
+
+
+def test_frontend_messages(view, library):
+    motion = Synthesizer(library["nod"].prototypes)(_mid(library["nod"].prototypes))
+    sent = _Sent(view)
+    view.show_motion(motion, name="nod")
+    n = len(sent.messages)
+    view._on_frontend_msg(None, {"type": "ready"}, [])
+    assert sent.messages[n]["type"] == "run"  # a page connected: replay
+    n = len(sent.messages)
+    view._on_frontend_msg(None, {"type": "paused", "time_s": 0.5}, [])
+    assert view.time_slider.value == pytest.approx(0.5, abs=view.time_slider.step)
+    assert len(sent.messages) == n  # the echo is not taken for a scrub
+    view._on_frontend_msg(None, {"type": "finished"}, [])
+    assert not view.playing and view.play_button.value is False
+    reports = []
+    view.on_first_frame(reports.append)
+    view._on_frontend_msg(None, {"type": "first_frame", "token": 1, "name": "nod",
+                                 "frame_ms": 12.5}, [])
+    assert reports == [{"token": 1, "name": "nod", "frame_ms": 12.5}]
+    view._on_frontend_msg(None, "garbage", [])
+
+
+def test_bad_input_is_refused(skeleton, library):
+    with pytest.raises(TypeError, match="expected a Skeleton, got dict"):
+        AvatarView({})
+    with pytest.raises(ValueError, match="ghosts must be 'overlay' or 'beside', got 'around'"):
+        AvatarView(skeleton, ghosts="around")
+    view = AvatarView(skeleton)
+    motion = Synthesizer(library["nod"].prototypes)(_mid(library["nod"].prototypes))
+    with pytest.raises(TypeError, match="expected prototypes as a PrototypeSet, got dict"):
+        view.show_motion(motion, prototypes={})
+    other = PrototypeSet((), {(): Motion(("a",), quat.identity((2, 1)), 0.02)})
+    with pytest.raises(ValueError, match=r"motion joints \['a'\] are not in the skeleton"):
+        view.show_motion(motion, prototypes=other)
+
+
+def test_beside_layout_places_ghosts_in_a_row(skeleton, library):
+    view = AvatarView(skeleton, ghosts="beside")
+    protos = library["bow"].prototypes
+    view.show_motion(Synthesizer(protos)(_mid(protos)), protos)
+    xs = [g.root.position[0] for g in view._ghosts]
+    assert xs == sorted(xs) and xs[0] > 0 and len(set(xs)) == 4
+    # The camera moved to take them in.
+    assert view.controls.target[0] > 0
