@@ -322,7 +322,7 @@ def slant_rad(ink: Ink) -> float:
     summed, so long segments weigh more and pixel-quantised zig-zags
     average out; the slant is ``atan2(-sum dx, sum dy)``: a stroke drawn
     from top-right to bottom-left leans right. In
-    ``(-DOWNSTROKE_MAX_ANGLE_RAD, DOWNSTROKE_MAX_ANGLE_RAD)``.
+    ``[-DOWNSTROKE_MAX_ANGLE_RAD, DOWNSTROKE_MAX_ANGLE_RAD]``.
 
     Raises
     ------
@@ -330,10 +330,11 @@ def slant_rad(ink: Ink) -> float:
         If no segment moves downwards.
     """
     total = np.zeros(2)
-    tan_max = np.tan(DOWNSTROKE_MAX_ANGLE_RAD)
     for s in ink.strokes:
         d = np.diff(s.xy_px, axis=0)
-        down = (d[:, 1] > 0.0) & (np.abs(d[:, 0]) <= tan_max * d[:, 1])
+        # The small tolerance keeps exact diagonals (|dx| == dy) inside.
+        angle = np.arctan2(np.abs(d[:, 0]), d[:, 1])
+        down = (d[:, 1] > 0.0) & (angle <= DOWNSTROKE_MAX_ANGLE_RAD + 1e-12)
         total += d[down].sum(axis=0)
     if total[1] <= 0.0:
         raise FeatureError("slant_rad needs at least one down-stroke; this ink has none")
