@@ -338,8 +338,9 @@ def _record(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     ref = recording.quaternion_xyzw[n_ref // 5 : n_ref]
     ref = ref[np.all(np.isfinite(ref), axis=(1, 2))]
     start = round((args.reference_s + args.settle_s) * recording.rate_hz)
-    # Keep the last half of the reference hold before the take as its pre-roll.
-    take_part = recording.select(max(0, start - n_ref // 2), recording.n_frames)
+    # A little of the still time before the take stays in, for its pre-roll.
+    margin = round(2 * max(args.pre_roll_s, 0.1) * recording.rate_hz)
+    take_part = recording.select(max(0, start - margin), recording.n_frames)
     try:
         if len(ref) == 0:
             raise ValueError("no complete frame in the reference pose")

@@ -61,7 +61,8 @@ def test_fbb_addressing_and_group_mode():
     emu.receive(to_bird(2, OutputFormat.QUATERNION.command), 0.0)
     assert emu.birds[2].output_format is OutputFormat.QUATERNION
     assert emu.birds[1].output_format is OutputFormat.POSITION_ANGLES
-    assert joined(emu.receive(to_bird(3, examine_value_command(Parameter.FBB_ADDRESS)), 0)) == b"\x03"
+    ask = to_bird(3, examine_value_command(Parameter.FBB_ADDRESS))
+    assert joined(emu.receive(ask, 0.0)) == b"\x03"
     for a in (1, 3):
         emu.receive(to_bird(a, OutputFormat.QUATERNION.command), 0.0)
     emu.receive(change_value_command(Parameter.GROUP_MODE, 1), 0.0)
@@ -134,7 +135,7 @@ def test_sensor_orientation_is_segment_times_mounting_seen_from_the_transmitter(
 def test_emulator_checks_its_configuration():
     with pytest.raises(ValueError, match="2 bird\\(s\\) need a source with as many sensors, got 1"):
         FlockEmulator(still_source(1), addresses=(1, 2))
-    with pytest.raises(ValueError, match="FBB addresses in 1..14"):
+    with pytest.raises(ValueError, match=r"FBB addresses in 1\.\.14"):
         FlockEmulator(still_source(1), addresses=(20,))
     with pytest.raises(ValueError, match=r"shape \(frames, sensors, 4\)"):
-        ScriptedSource(np.zeros((3, 4)) + [0, 0, 0, 1], frame_time_s=0.1)
+        ScriptedSource(np.tile([0.0, 0.0, 0.0, 1.0], (3, 1)), frame_time_s=0.1)
