@@ -7,5 +7,7 @@ avatar and the trajectory plots.
 """
 
 from .pad import PenPad, PointerCapture
+from .panel import FeaturesPanel
+from .workbench import Workbench
 
-__all__ = ["PenPad", "PointerCapture"]
+__all__ = ["FeaturesPanel", "PenPad", "PointerCapture", "Workbench"]

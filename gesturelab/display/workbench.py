@@ -134,9 +134,14 @@ class Workbench(widgets.VBox):
         clear.on_click(lambda _b: self.pad.clear_ink())
 
         left = widgets.VBox(
-            [self.mode_buttons, self.select_box, self.pad, widgets.HBox([clear, self.status])]
+            [self.mode_buttons, self.select_box, self.pad, widgets.HBox([clear, self.status])],
+            layout=widgets.Layout(min_width=f"{int(pad_size_px[0]) + 12}px", flex="0 0 auto"),
         )
-        top = widgets.HBox([left, getattr(self.avatar, "widget", self.avatar)])
+        avatar_widget = getattr(self.avatar, "widget", self.avatar)
+        # A class of our own on the avatar's box, so a browser test can find
+        # its 3D canvas among the pad's canvases.
+        avatar_widget.add_class("gesturelab-avatar")
+        top = widgets.HBox([left, avatar_widget])
         children = [top, self.panel]
         if self.plots is not None:
             children.append(self.plots)
