@@ -15,7 +15,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import harness  # noqa: E402
+import harness
 
 # Another folder of notebooks with the same names can be tried in their place.
 NOTEBOOKS = Path(os.environ.get("GESTURELAB_NOTEBOOKS_DIR", harness.PROJECT_ROOT / "notebooks"))

@@ -10,10 +10,9 @@ from __future__ import annotations
 
 import time
 
+import harness
 import numpy as np
 import pytest
-
-import harness
 
 pytestmark = pytest.mark.browser
 
