@@ -44,6 +44,7 @@ __all__ = [
     "format_bvh",
     "motion_to_bvh",
     "parse_bvh",
+    "quat_from_euler",
     "read_bvh",
     "retarget",
     "write_bvh",
@@ -230,11 +231,12 @@ def _parse_joint(lines: _Lines, name: str, parent: int, joints: list[BvhJoint]) 
     channels = tokens[2:]
     if len(channels) != n:
         raise lines.fail(f"CHANNELS says {n} channels but lists {len(channels)}: {channels}")
+    bad = [c for c in channels if c not in _ROT + _POS]
+    if bad or len(set(channels)) != len(channels):
+        problem = f"unknown channels {bad}" if bad else f"repeated channels in {channels}"
+        raise lines.fail(f"joint {name!r}: {problem}; expected X/Y/Z + position/rotation")
     index = len(joints)
-    try:
-        joints.append(BvhJoint(name, parent, offset, tuple(channels)))
-    except ValueError as exc:
-        raise lines.fail(str(exc)) from None
+    joints.append(None)  # type: ignore[arg-type]  # filled once its End Site is known
     end_site = None
     while True:
         tokens = lines.next("JOINT, End Site or '}'")
@@ -254,9 +256,7 @@ def _parse_joint(lines: _Lines, name: str, parent: int, joints: list[BvhJoint]) 
                 raise lines.fail("expected '}' closing End Site")
         else:
             raise lines.fail(f"expected JOINT, End Site or '}}', got {' '.join(tokens)!r}")
-    if end_site is not None:
-        j = joints[index]
-        joints[index] = BvhJoint(j.name, j.parent, j.offset, j.channels, end_site)
+    joints[index] = BvhJoint(name, parent, offset, tuple(channels), end_site)
 
 
 def _joint_name(lines: _Lines, tokens: list[str]) -> str:
@@ -325,23 +325,45 @@ def parse_bvh(text: str, *, source: str | os.PathLike = "<string>") -> Bvh:
             src, f"expected Frames >= 0 and Frame Time > 0, got {n_frames} and {frame_time}"
         )
     n_ch = sum(len(j.channels) for j in joints)
-    rows = [line for line in mlines[k:] if line.strip()]
-    if len(rows) != n_frames:
-        raise FileFormatError(src, f"'Frames: {n_frames}' but {len(rows)} lines of values follow")
-    flat = " ".join(rows).split()
-    if len(flat) != n_frames * n_ch:
-        counts = [len(r.split()) for r in rows]
-        bad = next((i for i, c in enumerate(counts) if c != n_ch), 0)
-        raise FileFormatError(
-            src, f"frame {bad} has {counts[bad]} values; the hierarchy has {n_ch} channels"
-        )
+    body = "\n".join(mlines[k:])
+    # numpy's C text parser; a non-number stops it early, so the count
+    # check below also catches bad values.
     try:
-        values = np.array(flat, dtype=np.float64).reshape(n_frames, n_ch)
-    except ValueError as exc:
-        raise FileFormatError(src, f"a channel value is not a number ({exc})") from None
+        with warnings.catch_warnings():
+            # Stopping at unmatched text is a DeprecationWarning in numpy 2.
+            warnings.simplefilter("error", DeprecationWarning)
+            values = np.fromstring(body, dtype=np.float64, sep=" ")
+    except (DeprecationWarning, ValueError):
+        values = None
+    if values is None or values.size != n_frames * n_ch:
+        _diagnose_values(src, mlines[k:], n_frames, n_ch, base + k)
+    values = values.reshape(n_frames, n_ch)
     if not np.all(np.isfinite(values)):
         raise FileFormatError(src, "channel values contain NaN or inf")
     return Bvh(tuple(joints), frame_time, values)
+
+
+def _diagnose_values(src: str, lines: list[str], n_frames: int, n_ch: int, first: int) -> None:
+    """Raise the precise error for a MOTION block whose value count is wrong."""
+    rows = [(first + i + 1, line) for i, line in enumerate(lines) if line.strip()]
+    if len(rows) != n_frames:
+        raise FileFormatError(src, f"'Frames: {n_frames}' but {len(rows)} lines of values follow")
+    for frame, (lineno, line) in enumerate(rows):
+        fields = line.split()
+        if len(fields) != n_ch:
+            raise FileFormatError(
+                src,
+                f"line {lineno}: frame {frame} has {len(fields)} values; the hierarchy has "
+                f"{n_ch} channels",
+            )
+        for f in fields:
+            try:
+                float(f)
+            except ValueError:
+                raise FileFormatError(
+                    src, f"line {lineno}: frame {frame}: a channel value is not a number: {f!r}"
+                ) from None
+    raise FileFormatError(src, "the MOTION values could not be read")  # pragma: no cover
 
 
 def read_bvh(path: str | os.PathLike) -> Bvh:
@@ -446,6 +468,7 @@ def bvh_to_motion(
     rotations: list[NDArray] = []
     translation = None
     identity = quat.identity((bvh.n_frames,))
+    euler = _rotations_by_order(bvh)
     for i, (joint, cols) in enumerate(zip(bvh.joints, bvh.channel_slices(), strict=True)):
         vals = bvh.values[:, cols]
         pos_ch = [c for c in joint.channels if c in _POS]
@@ -454,12 +477,7 @@ def bvh_to_motion(
                 f"joint {joint.name!r} has position channels {pos_ch}; only the root may "
                 "translate in a Motion"
             )
-        order = joint.rotation_order
-        if order:
-            angles = vals[:, [joint.channels.index(f"{a}rotation") for a in order]]
-            rot = Rotation.from_euler(order, angles, degrees=True).as_quat()
-        else:
-            rot = identity
+        rot = euler.get(i, identity)
         if pos_ch:
             pos = np.zeros((bvh.n_frames, 3))
             for c in pos_ch:
@@ -487,6 +505,59 @@ def bvh_to_motion(
     )
     rot = np.stack([rotations[k] for k in order_idx], axis=1)
     return skeleton, Motion(skeleton.joint_names, rot, bvh.frame_time_s, translation)
+
+
+def quat_from_euler(order: str, angles_deg: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Quaternions of intrinsic Euler angles, as BVH lists them.
+
+    Parameters
+    ----------
+    order : str
+        Rotation axes in listed order, 1 to 3 of ``"X"``, ``"Y"``, ``"Z"``
+        (uppercase: intrinsic), e.g. ``"ZYX"`` for ``R = Rz Ry Rx``.
+    angles_deg : ndarray, shape (..., len(order))
+        Degrees, in the same order.
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        Scalar last; the same as scipy's
+        ``Rotation.from_euler(order, angles, degrees=True).as_quat()`` up to
+        sign.
+    """
+    a = np.asarray(angles_deg, dtype=np.float64)
+    if a.shape[-1:] != (len(order),) or not order or any(c not in "XYZ" for c in order):
+        raise ValueError(
+            f"expected angles of shape (..., {len(order)}) for order {order!r} of X/Y/Z, "
+            f"got {a.shape}"
+        )
+    half = np.radians(a) / 2.0
+    out = None
+    for k, axis in enumerate(order):
+        q = np.zeros((*a.shape[:-1], 4))
+        q[..., "XYZ".index(axis)] = np.sin(half[..., k])
+        q[..., 3] = np.cos(half[..., k])
+        out = q if out is None else quat.multiply(out, q)
+    return out
+
+
+def _rotations_by_order(bvh: Bvh) -> dict[int, NDArray[np.float64]]:
+    """Each rotating joint's quaternions, one vectorised call per Euler order."""
+    groups: dict[str, list[tuple[int, list[int]]]] = {}
+    start = 0
+    for i, joint in enumerate(bvh.joints):
+        order = joint.rotation_order
+        if order:
+            cols = [start + joint.channels.index(f"{a}rotation") for a in order]
+            groups.setdefault(order, []).append((i, cols))
+        start += len(joint.channels)
+    out: dict[int, NDArray[np.float64]] = {}
+    for order, members in groups.items():
+        angles = bvh.values[:, [c for _, cols in members for c in cols]]
+        q = quat_from_euler(order, angles.reshape(bvh.n_frames, len(members), len(order)))
+        for k, (i, _) in enumerate(members):
+            out[i] = q[:, k]
+    return out
 
 
 def _parents_first(parents: list[int]) -> list[int]:

@@ -18,6 +18,7 @@ from gesturelab.bvh import (
     format_bvh,
     motion_to_bvh,
     parse_bvh,
+    quat_from_euler,
     read_bvh,
     retarget,
     write_bvh,
@@ -146,9 +147,9 @@ def test_end_sites_can_be_dropped():
         (
             "0 100 0 90 0 0 90 0 0",
             "0 100 0 90 0 0 90 0",
-            r"frame 1 has 8 values; the hierarchy has 9",
+            r"line 20: frame 1 has 8 values; the hierarchy has 9",
         ),
-        ("1 2 3 0", "1 2 x 0", r"a channel value is not a number"),
+        ("1 2 3 0", "1 2 x 0", r"line 19: frame 0: a channel value is not a number: 'x'"),
         ("Frame Time: 0.04", "Frame Time: 0", r"Frame Time > 0"),
         ("ROOT Pelvis", "JOINT Pelvis", r"expected ROOT"),
         ("    OFFSET 5 0 0\n", "", r"expected the End Site's OFFSET"),
@@ -376,3 +377,19 @@ def test_mixamo_retargets_onto_the_upper_body_skeleton(mixamo):
         assert np.linalg.norm(rel_ours - rel_theirs, axis=-1).max() < 0.06
     with pytest.raises(ValueError, match=r"unknown target joints \['tail'\]"):
         retarget(motion, src, target, {"tail": "mixamorig:Hips"})
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    order=st.sampled_from(["X", "ZY", "XYZ", "ZYX", "YXZ", "XZY", "YZX", "ZXY"]),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_quat_from_euler_matches_scipy_as_a_batch_and_one_by_one(order, seed):
+    angles = np.random.default_rng(seed).uniform(-400, 400, size=(7, 3, len(order)))
+    ours = quat_from_euler(order, angles)
+    theirs = Rotation.from_euler(order, angles.reshape(-1, len(order)), degrees=True).as_quat()
+    assert quat.angle_between(ours.reshape(-1, 4), theirs).max() < 1e-12
+    loop = np.array([[quat_from_euler(order, a) for a in row] for row in angles])
+    np.testing.assert_allclose(loop, ours, atol=1e-15)
+    with pytest.raises(ValueError, match=r"expected angles of shape \(\.\.\., 3\) for order"):
+        quat_from_euler("XYZ", angles[..., :1] if len(order) != 1 else angles[..., :0])
