@@ -425,7 +425,7 @@ def write_bvh(path: str | os.PathLike, bvh: Bvh) -> Path:
 
 
 def bvh_to_motion(
-    bvh: Bvh, *, metres_per_unit: float, end_sites: str = "joints"
+    bvh: Bvh, *, metres_per_unit: float, end_sites: str = "joints", root_translation: str = "auto"
 ) -> tuple[Skeleton, Motion]:
     """Convert BVH content to a `Skeleton` and a `Motion`.
 
@@ -439,15 +439,21 @@ def bvh_to_motion(
         ``"joints"`` turns each End Site with a non-zero offset into a joint
         named ``<parent>_end`` with identity rotation; ``"drop"`` leaves
         them out.
+    root_translation : {"auto", "keep", "drop"}
+        ``"auto"`` keeps the root's position channels as
+        ``root_translation_m`` unless the root never leaves its OFFSET (then
+        None, as for motions written by `motion_to_bvh` without translation);
+        ``"keep"`` always keeps them (zeros if the root has no position
+        channels); ``"drop"`` never does.
 
     Returns
     -------
     skeleton : Skeleton
         Offsets in metres; the root's offset is the file's root OFFSET.
     motion : Motion
-        Local rotations (frames, joints, 4); ``root_translation_m`` (root
-        position channels minus the root OFFSET) when the root has position
-        channels, else None.
+        Local rotations (frames, joints, 4); ``root_translation_m`` is the
+        root's position channels minus its OFFSET, or None (see
+        `root_translation`).
 
     Raises
     ------
@@ -457,6 +463,10 @@ def bvh_to_motion(
     """
     if end_sites not in ("joints", "drop"):
         raise ValueError(f"end_sites must be 'joints' or 'drop', got {end_sites!r}")
+    if root_translation not in ("auto", "keep", "drop"):
+        raise ValueError(
+            f"root_translation must be 'auto', 'keep' or 'drop', got {root_translation!r}"
+        )
     scale = float(metres_per_unit)
     if not math.isfinite(scale) or scale <= 0:
         raise ValueError(f"expected a positive metres_per_unit, got {metres_per_unit!r}")
@@ -504,6 +514,12 @@ def bvh_to_motion(
         np.array([offsets[k] for k in order_idx]),
     )
     rot = np.stack([rotations[k] for k in order_idx], axis=1)
+    if root_translation == "drop" or (
+        root_translation == "auto" and translation is not None and not np.any(translation)
+    ):
+        translation = None
+    elif root_translation == "keep" and translation is None:
+        translation = np.zeros((bvh.n_frames, 3))
     return skeleton, Motion(skeleton.joint_names, rot, bvh.frame_time_s, translation)
 
 

@@ -126,6 +126,18 @@ def test_listed_channel_order_is_the_intrinsic_order():
     assert quat.angle_between(motion.rotations[1, 0], expected.as_quat()) < 1e-12
 
 
+def test_root_translation_options():
+    bvh = parse_bvh(SMALL)
+    assert (
+        bvh_to_motion(bvh, metres_per_unit=1.0, root_translation="drop")[1].root_translation_m
+        is None
+    )
+    still = parse_bvh(SMALL.replace("1 2 3 0", "0 0 0 0").replace("0 100 0 90", "0 0 0 90"))
+    assert bvh_to_motion(still, metres_per_unit=1.0)[1].root_translation_m is None
+    kept = bvh_to_motion(still, metres_per_unit=1.0, root_translation="keep")[1]
+    np.testing.assert_array_equal(kept.root_translation_m, np.zeros((2, 3)))
+
+
 def test_end_sites_can_be_dropped():
     skel, motion = bvh_to_motion(parse_bvh(SMALL), metres_per_unit=1.0, end_sites="drop")
     assert skel.joint_names == ("Pelvis", "Arm")
@@ -175,6 +187,8 @@ def test_conversion_rejects_bad_options_and_translating_children():
         bvh_to_motion(bvh, metres_per_unit=0)
     with pytest.raises(ValueError, match="end_sites must be"):
         bvh_to_motion(bvh, metres_per_unit=1.0, end_sites="keep")
+    with pytest.raises(ValueError, match="root_translation must be 'auto', 'keep' or 'drop'"):
+        bvh_to_motion(bvh, metres_per_unit=1.0, root_translation="yes")
     moving = (
         SMALL.replace("CHANNELS 3 Xrotation", "CHANNELS 4 Xposition Xrotation")
         .replace("0 0 0 0 0 0\n", "0 0 0 0 0 0 0\n")
@@ -216,6 +230,7 @@ def test_shipped_library_round_trips_through_bvh_to_1e6_rad(tmp_path):
             assert skel.parents == lib.skeleton.parents
             np.testing.assert_allclose(skel.offsets_m, lib.skeleton.offsets_m, atol=1e-12)
             assert back.frame_time_s == g.frame_time_s
+            assert back.root_translation_m is None  # as shipped: the root stays put
             assert back.n_frames == g[v].n_frames
             assert quat.angle_between(back.rotations, g[v].rotations).max() < 1e-6
 
