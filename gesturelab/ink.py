@@ -44,7 +44,8 @@ def _float_array(value: ArrayLike, name: str) -> NDArray[np.float64]:
 
 
 def _bytes_key(arr: NDArray | None) -> bytes | None:
-    return None if arr is None else arr.tobytes()
+    # Adding 0.0 turns -0.0 into 0.0, so equal values give equal keys.
+    return None if arr is None else (arr + 0.0).tobytes()
 
 
 @dataclass(frozen=True)
@@ -183,8 +184,8 @@ class Stroke:
 
     def _key(self) -> tuple:
         return (
-            self.xy_px.tobytes(),
-            self.t_ms.tobytes(),
+            _bytes_key(self.xy_px),
+            _bytes_key(self.t_ms),
             _bytes_key(self.pressure),
             _bytes_key(self.tilt_deg),
             self.pointer_type,

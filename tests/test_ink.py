@@ -275,3 +275,9 @@ def test_equality_and_with_label() -> None:
     assert a.with_label(None).label is None
     assert len({a, Ink((line(),), label="a")}) == 1
     assert (a == "a") is False
+
+
+def test_equality_is_by_value_so_minus_zero_equals_zero() -> None:
+    a = Ink((Stroke([[0.0, -0.0]], [0.0]),))
+    b = Ink((Stroke([[0.0, 0.0]], [-0.0]),))
+    assert a == b and hash(a) == hash(b)
