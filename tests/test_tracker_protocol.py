@@ -237,3 +237,19 @@ def test_line_noise_never_raises_and_matches_the_bytewise_parser(noise, chunk):
 def test_parser_refuses_a_bad_full_scale():
     with pytest.raises(ValueError, match="full_scale_inch 36 or 72, got 48"):
         RecordParser(OutputFormat.POSITION, full_scale_inch=48)
+
+
+def test_batches_are_read_only():
+    batch = RecordParser(OutputFormat.POSITION_QUATERNION).feed(clean_stream(3))
+    for arr in (batch.words, batch.quaternion_xyzw, batch.position_m, batch.gap_bytes):
+        with pytest.raises(ValueError, match="read-only"):
+            arr[0] = 0
+
+
+def test_the_pure_modules_do_not_import_serial():
+    import subprocess
+    import sys
+
+    code = ("import sys, gesturelab.tracker, gesturelab.joints, gesturelab.capture; "
+            "sys.exit(1 if 'serial' in sys.modules else 0)")
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

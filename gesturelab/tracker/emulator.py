@@ -27,7 +27,6 @@ import os
 import select
 import threading
 import time
-import tty
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -522,6 +521,8 @@ class PtyEmulator:
         self.emulator = emulator
         self.speed = float(speed)
         self.tick_s = float(tick_s)
+        import tty  # POSIX only, like os.openpty
+
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
         self.port = os.ttyname(self._slave)

@@ -479,8 +479,11 @@ def batch_from_record_bytes(
         norm = np.linalg.norm(quaternion, axis=1, keepdims=True)
         quaternion = quaternion / np.where(norm == 0.0, 1.0, norm)
     address = records[:, n_bytes].astype(np.int64) if group_mode else None
-    return RecordBatch(output_format, words, quaternion, position, angles, address,
-                       np.asarray(gap_bytes, dtype=np.int64))
+    gaps = np.array(gap_bytes, dtype=np.int64)
+    for arr in (words, quaternion, position, angles, address, gaps):
+        if arr is not None:
+            arr.flags.writeable = False
+    return RecordBatch(output_format, words, quaternion, position, angles, address, gaps)
 
 
 def plausible(output_format: OutputFormat, records: NDArray[np.uint8], *,
@@ -543,12 +546,21 @@ class RecordParser:
         self.rejected_records = 0
         self._carry = b""
         self._gap = 0  # bytes dropped since the last accepted record
+        self._empty_batch: RecordBatch | None = None
 
     def reset(self) -> None:
         """Forget a partial record (after a command, say); counters are kept."""
         self.dropped_bytes += len(self._carry)
         self._gap += len(self._carry)
         self._carry = b""
+
+    def _empty(self) -> RecordBatch:
+        if self._empty_batch is None:
+            self._empty_batch = batch_from_record_bytes(
+                self.output_format, np.zeros((0, self.record_length), dtype=np.uint8),
+                full_scale_inch=self.full_scale_inch, group_mode=self.group_mode,
+                gap_bytes=np.zeros(0, dtype=np.int64))
+        return self._empty_batch
 
     @property
     def pending_bytes(self) -> int:
@@ -557,7 +569,13 @@ class RecordParser:
 
     def feed(self, data: bytes) -> RecordBatch:
         """Parse a chunk; returns the records it completed (possibly none)."""
-        buf = np.frombuffer(self._carry + bytes(data), dtype=np.uint8)
+        data = bytes(data)
+        if self._carry and len(self._carry) + len(data) < self.record_length and (
+                not data or max(data) < 0x80):
+            # The common small read in the middle of a record: nothing to decode yet.
+            self._carry += data
+            return self._empty()
+        buf = np.frombuffer(self._carry + data, dtype=np.uint8)
         n = len(buf)
         rl = self.record_length
         starts = np.flatnonzero(buf & 0x80)
