@@ -34,9 +34,10 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -76,7 +77,7 @@ EPSILON = 0.5
 SCORE_SCALE = 0.2
 
 #: Matching steps at which `Recognizer` drops lanes that can no longer win.
-CHECK_STEPS = (2, 4, 8, 12, 16, 24)
+CHECK_STEPS = (6, 12, 18, 24)
 
 #: Results scoring below this have no label; see docs/recognition.md.
 DEFAULT_THRESHOLD = 0.5
@@ -804,8 +805,22 @@ DEFAULT_TEMPLATES_PATH = (
 )
 
 
-def save_templates(path: str | os.PathLike, templates: Iterable[Ink], *, meta=None) -> Path:
+def save_templates(
+    path: str | os.PathLike,
+    templates: Iterable[Ink],
+    *,
+    tags: Sequence[Mapping[str, str]] | None = None,
+    meta: Mapping[str, Any] | None = None,
+) -> Path:
     """Write labelled template inks as a JSON ink collection, atomically.
+
+    Parameters
+    ----------
+    path : path-like
+    templates : iterable of Ink
+    tags, meta : optional
+        As for `gesturelab.ink_io.write_inks_json` (one tag dict per ink,
+        metadata of the whole file).
 
     Raises
     ------
@@ -817,7 +832,7 @@ def save_templates(path: str | os.PathLike, templates: Iterable[Ink], *, meta=No
         if not isinstance(ink, Ink):
             raise TypeError(f"template {i} is a {type(ink).__name__}, not an Ink")
         _check_label(ink.label, f"template {i}", None)
-    return write_inks_json(path, inks, meta=meta)
+    return write_inks_json(path, inks, tags=tags, meta=meta)
 
 
 def load_templates(path: str | os.PathLike) -> tuple[Ink, ...]:

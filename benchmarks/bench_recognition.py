@@ -1,0 +1,188 @@
+"""Benchmark the $P recognizer on the $1 pen logs (16 shapes, 6 writers, 3 speeds).
+
+Prints:
+
+1. user-dependent accuracy with 1, 3 and 5 templates per class, per speed
+   (templates and the test sample from one writer at one speed, the $1
+   paper's protocol: random templates, one other sample per class tested);
+2. user-independent accuracy (templates from the other five writers);
+3. score distributions and rejection rates for shapes in and out of the
+   template set, the evidence for the default threshold;
+4. the time per recognition with 16 classes x 5 templates against two
+   baselines measured in the same run: the paper's matcher as plain Python
+   loops (`naive_cloud_distance` over every template) and the vectorised
+   matcher without pruning (`Recognizer.distances`); ratios are printed.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_recognition.py [--reps 20] [--data PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from gesturelab.ink_io import DOLLAR1_SPEEDS, load_dollar1
+from gesturelab.recognition import (
+    DEFAULT_THRESHOLD,
+    Recognizer,
+    naive_cloud_distance,
+)
+
+DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "dollar1"
+
+
+def user_dependent(by_cell, rng, reps):
+    """Accuracy per (speed, templates per class)."""
+    hits = defaultdict(list)
+    for (_subject, speed), by_shape in sorted(by_cell.items()):
+        shapes = sorted(by_shape)
+        for n_tmpl in (1, 3, 5):
+            for _ in range(reps):
+                templates, tests = [], []
+                for shape in shapes:
+                    order = rng.permutation(len(by_shape[shape]))
+                    templates += [by_shape[shape][i] for i in order[:n_tmpl]]
+                    tests.append(by_shape[shape][order[n_tmpl]])
+                rec = Recognizer(templates, threshold=0.0)
+                for ink in tests:
+                    hits[speed, n_tmpl].append(rec.recognize(ink).label == ink.label)
+    return hits
+
+
+def user_independent(gestures, rng, reps, n_tmpl):
+    """Accuracy with templates drawn from the other writers."""
+    subjects = sorted({g.subject for g in gestures})
+    hits = []
+    for held in subjects:
+        pool = defaultdict(list)
+        for g in gestures:
+            if g.subject != held:
+                pool[g.shape].append(g.ink)
+        tests = [g.ink for g in gestures if g.subject == held]
+        for _ in range(reps):
+            templates = []
+            for shape in sorted(pool):
+                order = rng.permutation(len(pool[shape]))[:n_tmpl]
+                templates += [pool[shape][i] for i in order]
+            rec = Recognizer(templates, threshold=0.0)
+            pick = rng.choice(len(tests), size=48, replace=False)
+            hits += [rec.recognize(tests[i]).label == tests[i].label for i in pick]
+    return hits
+
+
+def rejection(by_cell, rng, reps):
+    """Scores of in-set (correct / wrong) and out-of-set queries, user-dependent."""
+    correct, wrong, outside = [], [], []
+    for by_shape in by_cell.values():
+        shapes = sorted(by_shape)
+        for _ in range(reps):
+            known = set(rng.choice(shapes, size=len(shapes) // 2, replace=False).tolist())
+            templates, tests = [], []
+            for shape in shapes:
+                order = rng.permutation(len(by_shape[shape]))
+                if shape in known:
+                    templates += [by_shape[shape][i] for i in order[:5]]
+                tests.append(by_shape[shape][order[5]])
+            rec = Recognizer(templates, threshold=0.0)
+            for ink in tests:
+                r = rec.recognize(ink)
+                if ink.label not in known:
+                    outside.append(r.score)
+                elif r.best_label == ink.label:
+                    correct.append(r.score)
+                else:
+                    wrong.append(r.score)
+    return np.array(correct), np.array(wrong), np.array(outside)
+
+
+def time_per_call(fn, items, repeat):
+    """Median over `repeat` passes of the mean seconds per call."""
+    passes = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for x in items:
+            fn(x)
+        passes.append((time.perf_counter() - t0) / len(items))
+    return statistics.median(passes)
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
+    parser.add_argument("--reps", type=int, default=20, help="repetitions per cell")
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+
+    t0 = time.perf_counter()
+    gestures = load_dollar1(args.data)
+    print(f"read {len(gestures)} gestures from {args.data} in {time.perf_counter() - t0:.1f} s")
+    by_cell: dict = defaultdict(lambda: defaultdict(list))
+    for g in gestures:
+        by_cell[g.subject, g.speed][g.shape].append(g.ink)
+
+    print(f"\n1. user-dependent accuracy ({args.reps} repetitions per writer and speed)")
+    hits = user_dependent(by_cell, rng, args.reps)
+    print(f"{'templates/class':>16} " + " ".join(f"{s:>8}" for s in DOLLAR1_SPEEDS) + "      all")
+    for n_tmpl in (1, 3, 5):
+        cells = [np.mean(hits[s, n_tmpl]) for s in DOLLAR1_SPEEDS]
+        every = np.mean([h for s in DOLLAR1_SPEEDS for h in hits[s, n_tmpl]])
+        row = " ".join(f"{100 * c:7.2f}%" for c in cells)
+        print(f"{n_tmpl:>16} {row} {100 * every:7.2f}%")
+
+    print("\n2. user-independent accuracy (templates from the 5 other writers, any speed)")
+    for n_tmpl in (1, 5, 10):
+        ui = user_independent(gestures, rng, max(1, args.reps // 4), n_tmpl)
+        print(f"   {n_tmpl:>2} templates per class: {100 * np.mean(ui):.2f}% of {len(ui)}")
+
+    print("\n3. scores: half the shapes known (5 templates each), the others unknown")
+    correct, wrong, outside = rejection(by_cell, rng, max(1, args.reps // 2))
+    for name, s in (("known, right", correct), ("known, wrong", wrong), ("unknown", outside)):
+        if len(s):
+            q = np.percentile(s, [5, 25, 50, 75, 95])
+            print(f"   {name:>13} (n={len(s):4d}): 5/25/50/75/95% = "
+                  + " ".join(f"{v:.3f}" for v in q))
+    print(f"   {'threshold':>9} {'right kept':>11} {'wrong kept':>11} {'unknown kept':>13}")
+    for th in (0.3, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7):
+        mark = "  <- default" if th == DEFAULT_THRESHOLD else ""
+        print(f"   {th:9.2f} {100 * np.mean(correct >= th):10.1f}% "
+              f"{100 * np.mean(wrong >= th) if len(wrong) else 0.0:10.1f}% "
+              f"{100 * np.mean(outside >= th):12.1f}%{mark}")
+
+    print("\n4. time per recognition, 16 classes x 5 templates (writer 2, medium speed)")
+    cell = by_cell[min(by_cell)]
+    templates = [inks[i] for inks in cell.values() for i in range(5)]
+    queries = [inks[i] for inks in cell.values() for i in range(5, 10)]
+    rec = Recognizer(templates)
+    clouds = [rec.cloud(q) for q in queries]
+    per_call = time_per_call(rec.recognize, queries, repeat=7)
+    exhaustive = time_per_call(rec.distances, queries, repeat=3)
+    tmpl_clouds = [rec.cloud(t) for t in templates]
+
+    def naive(c):
+        return min(naive_cloud_distance(c, t) for t in tmpl_clouds)
+
+    naive_s = time_per_call(naive, clouds[:3], repeat=1)
+    cloud_s = time_per_call(rec.cloud, queries, repeat=7)
+    print(f"   Recognizer.recognize          {1e3 * per_call:8.3f} ms  (target < 1 ms)")
+    print(f"     of which resample+normalise {1e3 * cloud_s:8.3f} ms")
+    print(f"   vectorised, every lane        {1e3 * exhaustive:8.3f} ms  "
+          f"ratio {exhaustive / per_call:6.1f}x")
+    print(f"   plain-Python loops (naive)    {1e3 * naive_s:8.1f} ms  "
+          f"ratio {naive_s / per_call:6.0f}x")
+    same = all(
+        rec.recognize(q).best_label == rec.template_labels[int(np.argmin(rec.distances(q)))]
+        for q in queries[:20]
+    )
+    print(f"   pruned and exhaustive agree on the best label: {same}")
+
+
+if __name__ == "__main__":
+    main()
