@@ -289,6 +289,38 @@ class Pipeline:
             recognizer = recognizer.restricted_to(bound)
         return cls(library, recognizer=recognizer, stages=default_stages(), **options)
 
+    @classmethod
+    def from_profile(
+        cls, profile: Any, *, library: GestureLibrary | None = None, **options: Any
+    ) -> Pipeline:
+        """A writer's pipeline: their calibration, maps and templates.
+
+        Parameters
+        ----------
+        profile : gesturelab.profile.UserProfile
+        library : GestureLibrary, optional
+            The shipped one by default.
+
+        Notes
+        -----
+        The writer's templates join the default ones, so a letter they did
+        not calibrate is still recognised; the default calibration is used
+        when the profile has none.
+        """
+        from .data import load_library
+        from .recognition import Recognizer, load_default_templates
+
+        library = load_library() if library is None else library
+        templates = [*profile.templates]
+        try:
+            templates += list(load_default_templates())
+        except FileNotFoundError:
+            if not templates:
+                raise
+        recognizer = Recognizer(templates)
+        stages = default_stages(profile.calibration, profile.maps)
+        return cls(library, recognizer=recognizer, stages=stages, **options)
+
     def set_stages(self, stages: Stages) -> None:
         """Use other style stages from now on (the synthesizers are kept)."""
         if not isinstance(stages, Stages):
