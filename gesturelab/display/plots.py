@@ -1,0 +1,511 @@
+"""Trajectory and teaching plots (matplotlib; any backend, ipympl included).
+
+Every ``*_figure`` function returns a `matplotlib.figure.Figure`. Pass
+``fig=`` to redraw into an existing figure (the workbench keeps one ipympl
+canvas and redraws it for each letter); otherwise a new pyplot figure is
+made, so the active backend shows it.
+
+The numbers behind each plot come from small pure functions here
+(`joint_angles_deg`, `end_effector_path_m`, `phase_map_s`,
+`slerp_lerp_paths`, `square_weight_areas`), which the tests check by value.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .. import quat
+from ..motion import Motion, PrototypeSet, Skeleton, Vertex
+from ..synthesis import frame_count, vertex_weights
+from .avatar import GHOST_COLORS, RESULT_COLOR
+
+__all__ = [
+    "end_effector_figure",
+    "end_effector_path_m",
+    "joint_angle_figure",
+    "joint_angles_deg",
+    "multilinear_weights_figure",
+    "phase_map_s",
+    "slerp_lerp_paths",
+    "slerp_vs_lerp_figure",
+    "square_weight_areas",
+    "time_warp_figure",
+]
+
+# -- pure helpers ---------------------------------------------------------------
+
+
+def _joint_indices(names: Sequence[str], joints: Sequence[str]) -> list[int]:
+    missing = [j for j in joints if j not in names]
+    if missing:
+        raise ValueError(f"joints {missing} are not in the motion; its joints are {list(names)}")
+    return [list(names).index(j) for j in joints]
+
+
+def joint_angles_deg(
+    motion: Motion, joints: Sequence[str], *, reference: str = "rest"
+) -> NDArray[np.float64]:
+    """Rotation angle of each joint over time, in degrees.
+
+    Parameters
+    ----------
+    motion : Motion
+    joints : sequence of str, length k
+    reference : {"rest", "first"}
+        Angle of the local rotation from the rest pose (identity), or from the
+        joint's own first frame.
+
+    Returns
+    -------
+    ndarray, shape (frames, k)
+        In [0, 180].
+    """
+    if reference not in ("rest", "first"):
+        raise ValueError(f"reference must be 'rest' or 'first', got {reference!r}")
+    idx = _joint_indices(motion.joint_names, joints)
+    rot = motion.rotations[:, idx]
+    ref = quat.identity(rot.shape[1:-1]) if reference == "rest" else rot[0]
+    return np.degrees(quat.angle_between(ref, rot))
+
+
+def end_effector_path_m(skeleton: Skeleton, motion: Motion, joint: str) -> NDArray[np.float64]:
+    """World path of one joint by forward kinematics, shape (frames, 3), metres."""
+    if tuple(motion.joint_names) != tuple(skeleton.joint_names):
+        raise ValueError(
+            f"motion joints {list(motion.joint_names)} differ from the skeleton's "
+            f"{list(skeleton.joint_names)}"
+        )
+    j = skeleton.index(joint)
+    return skeleton.positions_m(motion.rotations, motion.root_translation_m)[:, j]
+
+
+def phase_map_s(
+    prototypes: PrototypeSet, params: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Where the time warp reads each prototype, for one set of parameters.
+
+    Output frame ``k`` (of ``N``) has phase ``u = k / (N - 1)`` and reads
+    prototype ``v`` at its time ``u * d_v``.
+
+    Parameters
+    ----------
+    prototypes : PrototypeSet
+    params : array_like, shape (n,)
+
+    Returns
+    -------
+    out_times_s : ndarray, shape (N,)
+        Output frame times, ``k * frame_time_s``.
+    read_times_s : ndarray, shape (N, 2**n)
+        Time read in each prototype (vertex order).
+    """
+    p = prototypes.params_array(params)
+    w = vertex_weights(p)
+    durations = np.array([prototypes[v].duration_s for v in prototypes.vertices])
+    n_out = frame_count(float(w @ durations), prototypes.frame_time_s)
+    u = np.arange(n_out) / max(n_out - 1, 1)
+    return np.arange(n_out) * prototypes.frame_time_s, u[:, None] * durations[None, :]
+
+
+def slerp_lerp_paths(
+    q0: ArrayLike, q1: ArrayLike, *, steps: int = 41, vector: ArrayLike = (0.0, 0.0, 1.0)
+) -> dict[str, NDArray[np.float64]]:
+    """Slerp against normalised lerp between two rotations.
+
+    Parameters
+    ----------
+    q0, q1 : array_like, shape (4,)
+    steps : int
+        Samples of ``t`` in [0, 1].
+    vector : array_like, shape (3,)
+        A unit vector rotated by each interpolant, to trace a path on the
+        sphere.
+
+    Returns
+    -------
+    dict
+        ``t`` (steps,); ``slerp`` and ``lerp`` quaternions (steps, 4);
+        ``slerp_path`` and ``lerp_path`` points (steps, 3); ``slerp_angle``
+        and ``lerp_angle``, the angle from `q0` in radians (steps,). Slerp's
+        angle grows linearly in ``t``; lerp's does not (it is fastest in the
+        middle), though both end at the same rotations.
+    """
+    a = quat.as_unit_quaternions(q0, name="q0")
+    b = quat.as_unit_quaternions(q1, name="q1")
+    if a.shape != (4,) or b.shape != (4,):
+        raise ValueError(f"expected q0 and q1 of shape (4,), got {a.shape} and {b.shape}")
+    if np.dot(a, b) < 0:
+        b = -b
+    t = np.linspace(0.0, 1.0, int(steps))
+    s = quat.slerp(a, b, t)
+    lin = (1.0 - t[:, None]) * a + t[:, None] * b
+    lin = lin / np.linalg.norm(lin, axis=-1, keepdims=True)
+    v = np.asarray(vector, dtype=np.float64)
+    v = v / np.linalg.norm(v)
+    return {
+        "t": t,
+        "slerp": s,
+        "lerp": lin,
+        "slerp_path": quat.rotate_vectors(s, v),
+        "lerp_path": quat.rotate_vectors(lin, v),
+        "slerp_angle": quat.angle_between(a, s),
+        "lerp_angle": quat.angle_between(a, lin),
+    }
+
+
+def square_weight_areas(params: ArrayLike) -> dict[Vertex, float]:
+    """Multilinear weights on the square as areas: each corner's weight is the
+    area of the rectangle between the point and the *opposite* corner.
+
+    Parameters
+    ----------
+    params : array_like, shape (2,)
+
+    Returns
+    -------
+    dict of vertex to float
+        Equal to `gesturelab.synthesis.vertex_weights` (a test checks it).
+    """
+    p = np.asarray(params, dtype=np.float64)
+    if p.shape != (2,):
+        raise ValueError(f"expected 2 parameters for the square, got shape {p.shape}")
+    out = {}
+    for v in ((0, 0), (0, 1), (1, 0), (1, 1)):
+        opposite = 1 - np.array(v)
+        out[v] = float(abs(opposite[0] - p[0]) * abs(opposite[1] - p[1]))
+    return out
+
+
+# -- figures -----------------------------------------------------------------------
+
+
+def _figure(fig, nrows: int, ncols: int, *, figsize, subplot_kw=None, **kw):
+    if fig is None:
+        import matplotlib.pyplot as plt
+
+        fig = plt.figure(figsize=figsize)
+    else:
+        fig.clear()
+    axes = fig.subplots(nrows, ncols, squeeze=False, subplot_kw=subplot_kw, **kw)
+    return fig, axes
+
+
+def _ghost_color(k: int) -> str:
+    return GHOST_COLORS[k % len(GHOST_COLORS)]
+
+
+def _label(prototypes: PrototypeSet, v: Vertex) -> str:
+    return ", ".join(f"{a}={c}" for a, c in zip(prototypes.axes, v, strict=True)) or "prototype"
+
+
+def joint_angle_figure(
+    prototypes: PrototypeSet | None,
+    result: Motion | None,
+    joints: Sequence[str],
+    *,
+    reference: str = "rest",
+    x: str = "both",
+    fig=None,
+):
+    """Joint angle curves of the prototypes and the result.
+
+    Parameters
+    ----------
+    prototypes : PrototypeSet or None
+        Drawn thin, in the avatar's ghost colours.
+    result : Motion or None
+        Drawn thick, in the avatar's result colour.
+    joints : sequence of str
+        One row of plots per joint.
+    reference : {"rest", "first"}
+        See `joint_angles_deg`.
+    x : {"time", "phase", "both"}
+        Against time in seconds (the prototypes have their own durations and
+        the result's lies between them), against phase ``t / duration`` (the
+        time warp lines them up), or both side by side.
+    fig : matplotlib Figure, optional
+        Redraw into it.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    if x not in ("time", "phase", "both"):
+        raise ValueError(f"x must be 'time', 'phase' or 'both', got {x!r}")
+    if not joints:
+        raise ValueError("expected at least one joint to plot, got none")
+    cols = ["time", "phase"] if x == "both" else [x]
+    fig, axes = _figure(
+        fig, len(joints), len(cols), figsize=(4.2 * len(cols) + 1, 2.1 * len(joints) + 0.6),
+        sharex="col",
+    )
+    series: list[tuple[str, Motion, str, float, float]] = []
+    if prototypes is not None:
+        for k, v in enumerate(prototypes.vertices):
+            series.append((_label(prototypes, v), prototypes[v], _ghost_color(k), 1.1, 0.8))
+    if result is not None:
+        series.append(("result", result, RESULT_COLOR, 2.6, 1.0))
+    for label, motion, color, lw, alpha in series:
+        ang = joint_angles_deg(motion, joints, reference=reference)
+        t = motion.times_s
+        u = t / motion.duration_s if motion.duration_s > 0 else np.zeros_like(t)
+        for c, col in enumerate(cols):
+            xs = t if col == "time" else u
+            for r in range(len(joints)):
+                axes[r, c].plot(xs, ang[:, r], color=color, lw=lw, alpha=alpha, label=label)
+    what = "from rest" if reference == "rest" else "from first frame"
+    for r, joint in enumerate(joints):
+        for c, col in enumerate(cols):
+            ax = axes[r, c]
+            ax.set_title(f"{joint}" + (f" (vs {col})" if len(cols) > 1 else ""), fontsize=9)
+            ax.set_ylabel(f"angle {what} (deg)", fontsize=8)
+            ax.grid(alpha=0.3)
+            if r == len(joints) - 1:
+                ax.set_xlabel("time (s)" if col == "time" else "phase (t / duration)")
+    if series:
+        axes[0, -1].legend(fontsize=7, loc="upper right", framealpha=0.8)
+    fig.tight_layout()
+    return fig
+
+
+def end_effector_figure(
+    skeleton: Skeleton,
+    result: Motion | None,
+    prototypes: PrototypeSet | None = None,
+    *,
+    joint: str = "right_hand",
+    fig=None,
+):
+    """The path of an end effector, from the front (x-y) and from the side (z-y).
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    result : Motion or None
+    prototypes : PrototypeSet, optional
+    joint : str
+        E.g. a gesture's ``end_effectors[0]``.
+    fig : matplotlib Figure, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Two panels with equal axis scales; a dot marks each path's start.
+    """
+    skeleton.index(joint)
+    fig, axes = _figure(fig, 1, 2, figsize=(8.5, 4.0))
+    front, side = axes[0]
+    series = []
+    if prototypes is not None:
+        for k, v in enumerate(prototypes.vertices):
+            series.append((_label(prototypes, v), prototypes[v], _ghost_color(k), 1.1))
+    if result is not None:
+        series.append(("result", result, RESULT_COLOR, 2.6))
+    for label, motion, color, lw in series:
+        path = end_effector_path_m(skeleton, motion, joint)
+        front.plot(path[:, 0], path[:, 1], color=color, lw=lw, label=label)
+        side.plot(path[:, 2], path[:, 1], color=color, lw=lw, label=label)
+        front.plot(path[:1, 0], path[:1, 1], "o", color=color, ms=4)
+        side.plot(path[:1, 2], path[:1, 1], "o", color=color, ms=4)
+    front.set_title(f"{joint} from the front", fontsize=9)
+    front.set_xlabel("x (m, figure's left +)")
+    front.set_ylabel("y (m, up)")
+    side.set_title(f"{joint} from the side", fontsize=9)
+    side.set_xlabel("z (m, forward +)")
+    for ax in (front, side):
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.grid(alpha=0.3)
+    if series:
+        side.legend(fontsize=7, loc="best", framealpha=0.8)
+    fig.tight_layout()
+    return fig
+
+
+def slerp_vs_lerp_figure(
+    q0: ArrayLike, q1: ArrayLike, *, steps: int = 21, vector: ArrayLike = (0.0, 0.0, 1.0), fig=None
+):
+    """Slerp against lerp, on the sphere and in angle.
+
+    Left: the unit sphere, with `vector` rotated by slerp and by normalised
+    lerp (the same great-circle arc; dots at equal steps of ``t``, evenly
+    spaced for slerp and bunched at the ends for lerp), and the straight
+    chord that lerping the two end points gives, which leaves the sphere.
+    Middle: the angle from `q0` against ``t``. Right: the angle turned per
+    step, flat for slerp.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    d = slerp_lerp_paths(q0, q1, steps=steps, vector=vector)
+    if fig is None:
+        import matplotlib.pyplot as plt
+
+        fig = plt.figure(figsize=(12.0, 4.0))
+    else:
+        fig.clear()
+    ax3 = fig.add_subplot(1, 3, 1, projection="3d")
+    ax = fig.add_subplot(1, 3, 2)
+    step_ax = fig.add_subplot(1, 3, 3)
+    uu, vv = np.meshgrid(np.linspace(0, 2 * np.pi, 36), np.linspace(0, np.pi, 18))
+    ax3.plot_wireframe(
+        np.cos(uu) * np.sin(vv), np.sin(uu) * np.sin(vv), np.cos(vv),
+        color="#bbbbbb", lw=0.4, alpha=0.5,
+    )
+    ends = d["slerp_path"][[0, -1]]
+    chord = (1 - d["t"][:, None]) * ends[0] + d["t"][:, None] * ends[1]
+    ax3.plot(*chord.T, ":", color="#555555", lw=1.2, label="lerp of the end points")
+    for key, color, marker in (("slerp", RESULT_COLOR, "o"), ("lerp", GHOST_COLORS[0], "s")):
+        p = d[f"{key}_path"]
+        ax3.plot(*p.T, color=color, lw=1.2)
+        ax3.scatter(*p.T, color=color, s=14, marker=marker, label=f"{key} (normalised)"
+                    if key == "lerp" else key, depthshade=False)
+        ax.plot(d["t"], np.degrees(d[f"{key}_angle"]), marker=marker, ms=3, color=color,
+                label=key)
+        step_ax.plot(d["t"][1:], np.degrees(np.diff(d[f"{key}_angle"])), marker=marker, ms=3,
+                     color=color, label=key)
+    ax3.set_box_aspect((1, 1, 1))
+    ax3.view_init(elev=22, azim=40)
+    ax3.set_title("a vector rotated along each interpolant", fontsize=9)
+    ax3.legend(fontsize=7, loc="upper left")
+    ax.set_xlabel("t")
+    ax.set_ylabel("angle from q0 (deg)")
+    ax.set_title("angle turned so far", fontsize=9)
+    step_ax.set_xlabel("t")
+    step_ax.set_ylabel("angle per step (deg)")
+    step_ax.set_title("slerp turns at a constant rate", fontsize=9)
+    for a in (ax, step_ax):
+        a.grid(alpha=0.3)
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def time_warp_figure(prototypes: PrototypeSet, params: ArrayLike, *, fig=None):
+    """The time warp: which instant of each prototype each output frame reads.
+
+    A line per prototype from (0, 0) to (D, d_v): output time ``D`` is the
+    weighted duration, and the dashed diagonal is real time, so a prototype
+    above it is read faster than it was performed.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    out_t, read_t = phase_map_s(prototypes, params)
+    p = prototypes.params_array(params)
+    w = vertex_weights(p)
+    fig, axes = _figure(fig, 1, 2, figsize=(9.5, 4.0), gridspec_kw={"width_ratios": [3, 2]})
+    ax, bar = axes[0]
+    for k, v in enumerate(prototypes.vertices):
+        ax.plot(out_t, read_t[:, k], color=_ghost_color(k), lw=1.6,
+                label=f"{_label(prototypes, v)} (w={w[k]:.2f})")
+    top = max(float(read_t.max()), float(out_t[-1]))
+    ax.plot([0, top], [0, top], "--", color="#777777", lw=1, label="real time")
+    ax.set_xlabel("output time (s)")
+    ax.set_ylabel("prototype time read (s)")
+    at = ", ".join(f"{a}={c:.2f}" for a, c in zip(prototypes.axes, p, strict=True))
+    ax.set_title(f"time warp at {at}", fontsize=9)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    durations = [prototypes[v].duration_s for v in prototypes.vertices]
+    labels = [str(v) for v in prototypes.vertices]
+    bar.bar(labels, durations, color=[_ghost_color(k) for k in range(len(labels))])
+    bar.axhline(out_t[-1], color=RESULT_COLOR, lw=2.5, label=f"result {out_t[-1]:.2f} s")
+    bar.set_ylabel("duration (s)")
+    bar.set_title("durations: the result's is the weighted mean", fontsize=9)
+    bar.tick_params(axis="x", labelsize=7, rotation=45)
+    bar.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def multilinear_weights_figure(params: ArrayLike, *, axes_names: Sequence[str] = (), fig=None):
+    """Multilinear vertex weights, on the square (n = 2) or the cube (n = 3).
+
+    On the square each corner's weight is drawn as the rectangle between the
+    point and the opposite corner, shaded in that corner's colour; on the cube
+    each corner's disc grows with its weight. A bar chart gives the numbers.
+
+    Parameters
+    ----------
+    params : array_like, shape (2,) or (3,)
+    axes_names : sequence of str, optional
+        Axis labels.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    p = np.asarray(params, dtype=np.float64)
+    if p.ndim != 1 or p.shape[0] not in (2, 3):
+        raise ValueError(f"expected 2 or 3 parameters, got shape {p.shape}")
+    if np.any((p < 0) | (p > 1)):
+        raise ValueError(f"parameters must lie in [0, 1], got {p.tolist()}")
+    n = p.shape[0]
+    names = list(axes_names) or [f"p{i}" for i in range(n)]
+    w = vertex_weights(p)
+    verts = [tuple(int(c) for c in v) for v in np.ndindex(*(2,) * n)]
+    if fig is None:
+        import matplotlib.pyplot as plt
+
+        fig = plt.figure(figsize=(9.0, 4.0))
+    else:
+        fig.clear()
+    if n == 2:
+        ax = fig.add_subplot(1, 2, 1)
+        from matplotlib.patches import Rectangle
+
+        for k, v in enumerate(verts):
+            opp = 1 - np.array(v)
+            x0, x1 = sorted((p[0], opp[0]))
+            y0, y1 = sorted((p[1], opp[1]))
+            ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color=_ghost_color(k), alpha=0.45))
+            ax.plot(*v, "o", color=_ghost_color(k), ms=10)
+            ax.annotate(str(v), v, textcoords="offset points", fontsize=8,
+                        xytext=(-8 if v[0] == 0 else 8, -14 if v[1] == 0 else 8),
+                        ha="right" if v[0] == 0 else "left")
+            if w[k] > 0.01:
+                ax.text((x0 + x1) / 2, (y0 + y1) / 2, f"w{v}\n{w[k]:.2f}", ha="center",
+                        va="center", fontsize=8)
+        ax.plot(*p, "*", color=RESULT_COLOR, ms=16, mec="k")
+        ax.set_xlim(-0.15, 1.15)
+        ax.set_ylim(-0.15, 1.15)
+        ax.set_aspect("equal")
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(names[1])
+        ax.set_title("each weight is the area opposite its corner", fontsize=9)
+    else:
+        ax = fig.add_subplot(1, 2, 1, projection="3d")
+        for a, b in cube_edges(verts):
+            ax.plot(*zip(a, b, strict=True), color="#999999", lw=0.8)
+        for k, v in enumerate(verts):
+            ax.scatter(*v, s=40 + 900 * w[k], color=_ghost_color(k), alpha=0.75, depthshade=False)
+            ax.text(*v, f" {w[k]:.2f}", fontsize=8)
+        ax.scatter(*p, marker="*", s=220, color=RESULT_COLOR, edgecolor="k", depthshade=False)
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(names[1])
+        ax.set_zlabel(names[2])
+        ax.set_box_aspect((1, 1, 1))
+        ax.set_title("corner discs grow with their weight", fontsize=9)
+    bar = fig.add_subplot(1, 2, 2)
+    bar.bar([str(v) for v in verts], w, color=[_ghost_color(k) for k in range(len(verts))])
+    bar.set_ylim(0, 1)
+    bar.set_ylabel("weight")
+    bar.set_title(f"weights sum to {w.sum():.2f}", fontsize=9)
+    bar.tick_params(axis="x", labelsize=7, rotation=45)
+    fig.tight_layout()
+    return fig
+
+
+def cube_edges(verts: Sequence[Vertex]) -> list[tuple[Vertex, Vertex]]:
+    """Edges of the hypercube: vertex pairs that differ in one coordinate."""
+    out = []
+    for i, a in enumerate(verts):
+        for b in verts[i + 1 :]:
+            if sum(x != y for x, y in zip(a, b, strict=True)) == 1:
+                out.append((a, b))
+    return out
