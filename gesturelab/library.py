@@ -35,6 +35,7 @@ from types import MappingProxyType
 
 import numpy as np
 
+from . import quat
 from ._files import FileFormatError, read_json, read_npz, write_json_atomic, write_npz_atomic
 from .motion import Motion, PrototypeSet, Skeleton, Vertex, vertices
 from .skeleton import read_skeleton, write_skeleton
@@ -51,6 +52,7 @@ __all__ = [
     "prototype_filename",
     "read_gesture",
     "read_library",
+    "resample_motion",
     "save_gesture",
     "save_library",
     "save_prototype",
@@ -443,9 +445,10 @@ def save_prototype(
     vertex : sequence of int
         One of the gesture's vertices, e.g. ``(1, 0, 1)`` in axis order.
     motion : Motion
-        Same joint names (in order) and frame time as the gesture, at least
-        two frames; root translation only if the gesture's other prototypes
-        have it (`read_gesture` checks that across vertices).
+        Same joint names (in order) and frame time as the gesture
+        (`resample_motion` converts a take's rate), at least two frames;
+        root translation if and only if the gesture's other saved
+        prototypes have it.
 
     Returns
     -------
@@ -479,7 +482,62 @@ def save_prototype(
         )
     if motion.n_frames < 2:
         raise ValueError(f"a prototype needs at least 2 frames, got {motion.n_frames}")
+    moving = motion.root_translation_m is not None
+    for other in vertices(len(axes)):
+        path = gdir / prototype_filename(other)
+        if other == v or not path.exists():
+            continue
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                other_moving = "root_translation_m" in data.files
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile):
+            continue  # a damaged sibling is read_gesture's to report
+        if other_moving != moving:
+            raise ValueError(
+                f"the motion {'has' if moving else 'lacks'} root translation but the "
+                f"prototype of gesture {gesture_name!r} at {other} "
+                f"{'lacks' if moving else 'has'} it; all vertices must agree"
+            )
+        break
     return write_npz_atomic(gdir / prototype_filename(v), _motion_arrays(motion))
+
+
+def resample_motion(motion: Motion, *, frame_time_s: float) -> Motion:
+    """The same motion sampled at another frame time (a 30 fps clip at 50 Hz, say).
+
+    Keeps the duration to the nearest new frame: ``N = floor(D / frame_time_s
+    + 0.5) + 1`` frames at ``k * frame_time_s`` (the last clamped to ``D``).
+    Rotations are read by shortest-path slerp between neighbouring frames,
+    root translation linearly.
+
+    Parameters
+    ----------
+    motion : Motion
+    frame_time_s : float
+        The new frame time, > 0.
+
+    Returns
+    -------
+    Motion
+    """
+    ft = float(frame_time_s)
+    if not np.isfinite(ft) or ft <= 0:
+        raise ValueError(f"expected a positive frame_time_s, got {frame_time_s!r}")
+    if motion.n_frames < 2:
+        return Motion(motion.joint_names, motion.rotations, ft, motion.root_translation_m)
+    duration = motion.duration_s
+    n = int(np.floor(duration / ft + 0.5)) + 1
+    t = np.minimum(np.arange(n) * ft, duration)
+    x = t / motion.frame_time_s
+    i0 = np.minimum(np.floor(x).astype(int), motion.n_frames - 2)
+    a = x - i0
+    rot = quat.make_continuous(motion.rotations, axis=0)
+    out = quat.slerp(rot[i0], rot[i0 + 1], a[:, None])
+    trans = None
+    if motion.root_translation_m is not None:
+        tr = motion.root_translation_m
+        trans = (1 - a[:, None]) * tr[i0] + a[:, None] * tr[i0 + 1]
+    return Motion(motion.joint_names, out, ft, trans)
 
 
 # -- reading -----------------------------------------------------------------

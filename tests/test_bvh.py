@@ -24,7 +24,8 @@ from gesturelab.bvh import (
     write_bvh,
     write_motion_bvh,
 )
-from gesturelab.data import load_gesture, load_library
+from gesturelab.data import load_gesture, load_library, save_gesture, save_prototype
+from gesturelab.library import resample_motion
 from gesturelab.motion import Motion, Skeleton
 from gesturelab.skeleton import upper_body_skeleton
 
@@ -408,3 +409,15 @@ def test_quat_from_euler_matches_scipy_as_a_batch_and_one_by_one(order, seed):
     np.testing.assert_allclose(loop, ours, atol=1e-15)
     with pytest.raises(ValueError, match=r"expected angles of shape \(\.\.\., 3\) for order"):
         quat_from_euler("XYZ", angles[..., :1] if len(order) != 1 else angles[..., :0])
+
+
+def test_mixamo_clip_becomes_a_prototype_in_a_user_library(mixamo, tmp_path):
+    src, motion = bvh_to_motion(mixamo, metres_per_unit=0.01)
+    take = resample_motion(
+        retarget(motion, src, upper_body_skeleton(), MIXAMO_TO_UPPER_BODY), frame_time_s=0.02
+    )
+    assert take.n_frames == 114  # 68/30 s at 50 Hz
+    save_gesture(tmp_path, load_gesture("bow"))
+    save_prototype(tmp_path, "bow", (1, 1), take)
+    bow = load_library(tmp_path)["bow"]
+    assert quat.angle_between(bow[(1, 1)].rotations, take.rotations).max() < 1e-9

@@ -18,6 +18,7 @@ from gesturelab.library import (
     prototype_filename,
     read_gesture,
     read_library,
+    resample_motion,
     save_gesture,
     save_library,
     save_prototype,
@@ -357,3 +358,33 @@ def test_library_with_mismatched_skeleton_is_refused(user_lib):
     )
     with pytest.raises(FileFormatError, match=r"gesture 'wave' has joints"):
         read_library(user_lib)
+
+
+def test_save_prototype_refuses_a_take_that_disagrees_on_root_translation(user_lib):
+    take = _take(20)
+    moving = Motion(take.joint_names, take.rotations, 0.02, np.zeros((20, 3)))
+    with pytest.raises(
+        ValueError,
+        match=r"has root translation but the prototype of gesture 'wave' at \(0, 0, 1\) lacks",
+    ):
+        save_prototype(user_lib, "wave", (0, 0, 0), moving)
+
+
+def test_resample_motion_keeps_shared_instants_and_duration():
+    rng = np.random.default_rng(3)
+    rotvec = np.cumsum(rng.normal(scale=0.05, size=(31, 2, 3)), axis=0)
+    trans = np.cumsum(rng.normal(size=(31, 3)), axis=0)
+    m30 = Motion(("a", "b"), quat.quat_from_rotvec(rotvec), 1 / 30, trans)
+    m50 = resample_motion(m30, frame_time_s=0.02)
+    assert m50.frame_time_s == 0.02
+    assert m50.n_frames == 51 and m50.duration_s == pytest.approx(m30.duration_s)
+    # Every 0.1 s is frame 3k at 30 fps and frame 5k at 50 Hz.
+    assert quat.angle_between(m50.rotations[::5], m30.rotations[::3]).max() < 1e-9
+    np.testing.assert_allclose(m50.root_translation_m[::5], trans[::3], atol=1e-9)
+    # Between shared instants: the slerp of the neighbours.
+    expected = quat.slerp(m30.rotations[1], m30.rotations[2], 0.2)  # 0.04 s = frame 1.2
+    assert quat.angle_between(m50.rotations[2], expected).max() < 1e-9
+    same = resample_motion(m30, frame_time_s=1 / 30)
+    assert quat.angle_between(same.rotations, m30.rotations).max() < 1e-9
+    with pytest.raises(ValueError, match="positive frame_time_s"):
+        resample_motion(m30, frame_time_s=0)
