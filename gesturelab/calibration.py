@@ -42,6 +42,7 @@ from .ink import Ink
 __all__ = [
     "CALIBRATION_FORMAT",
     "CALIBRATION_VERSION",
+    "CONDITIONS",
     "DEFAULT_AXES",
     "POOLED",
     "USUAL",
@@ -57,6 +58,9 @@ CALIBRATION_VERSION = 1
 
 #: The condition every axis maps to 0.5.
 USUAL = "usual"
+#: The seed's calibration protocol. Inks of a condition that no axis of a
+#: calibration reads (``small`` for a speed-only one) are ignored by its fit.
+CONDITIONS = ("usual", "slow", "fast", "small", "large")
 #: Key of the pooled (all letters) ranges in `Calibration.ranges`.
 POOLED = "*"
 
@@ -307,8 +311,8 @@ class Calibration:
         inks : sequence of Ink
             Each labelled with its letter.
         conditions : sequence of str
-            One per ink: ``"usual"`` or an axis's low/high condition
-            (``"slow"``, ``"fast"``, ``"small"``, ``"large"``).
+            One per ink: one of `CONDITIONS` or an axis's low/high
+            condition. Inks of conditions no axis reads are ignored.
         axes : sequence of Axis
         user : str, optional
         on_disorder : {"borrow", "raise"}
@@ -349,7 +353,7 @@ class Calibration:
             )
         if not inks:
             raise ValueError("a calibration needs inks, got none")
-        allowed = {USUAL} | {a.low for a in axes} | {a.high for a in axes}
+        allowed = set(CONDITIONS) | {a.low for a in axes} | {a.high for a in axes}
         pads = set()
         for i, (ink, cond) in enumerate(zip(inks, conditions, strict=True)):
             if not isinstance(ink, Ink):
