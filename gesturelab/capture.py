@@ -348,7 +348,7 @@ def save_take(motion: Motion, library_dir: str | os.PathLike, gesture_name: str,
     from .data import load_gesture, load_skeleton, save_gesture, save_prototype
     from .library import GESTURE_FILE, SKELETON_FILE
 
-    root = Path(library_dir)
+    root = Path(library_dir).expanduser()
     if not (root / gesture_name / GESTURE_FILE).exists():
         skeleton = None if (root / SKELETON_FILE).exists() else load_skeleton(copy_from)
         save_gesture(root, load_gesture(gesture_name, path=copy_from), skeleton=skeleton)

@@ -253,3 +253,8 @@ def test_the_pure_modules_do_not_import_serial():
     code = ("import sys, gesturelab.tracker, gesturelab.joints, gesturelab.capture; "
             "sys.exit(1 if 'serial' in sys.modules else 0)")
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+def test_status_repr_reads_the_bits():
+    s = BirdStatus.build(output_format=OutputFormat.QUATERNION, stream=True)
+    assert repr(s) == "BirdStatus(0xD00F: quaternion, master, running, stream)"

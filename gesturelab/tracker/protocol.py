@@ -208,6 +208,14 @@ class BirdStatus:
 
     word: int
 
+    def __repr__(self) -> str:
+        fmt = self.output_format
+        flags = [name for name, on in (("master", self.master), ("running", self.running),
+                                       ("sleeping", self.sleeping), ("stream", self.stream),
+                                       ("error", self.error)) if on]
+        what = fmt.name.lower() if fmt is not None else "unknown format"
+        return f"BirdStatus(0x{self.word:04X}: {what}, {', '.join(flags) or 'idle'})"
+
     @property
     def stream(self) -> bool:
         return bool(self.word & 0x0001)
