@@ -136,6 +136,27 @@ def test_an_unplugged_port_interrupts_the_recording_but_keeps_it():
             fob.status()
 
 
+def test_point_to_one_bird_of_a_flock_without_group_mode():
+    src = synthetic(2)
+    emu = FlockEmulator(src, addresses=(1, 2))
+    with PtyEmulator(emu, speed=SPEED) as pty, FlockOfBirds.open(pty.port,
+                                                                 addresses=(1, 2)) as fob:
+        fob.set_output_format("quaternion")
+        batch = fob.point(address=2)
+    assert batch.address is None and len(batch) == 1
+    assert np.degrees(quat.angle_between(batch.quaternion_xyzw[0], src.sample(0.0)[0][1])) < 0.05
+
+
+def test_a_pyserial_url_without_a_bird_times_out_clearly():
+    # loop:// echoes what is sent: the command bytes carry no phasing bit, so the
+    # parser drops them and the driver reports that no record came.
+    with FlockOfBirds.open("loop://", timeout_s=0.1) as fob:
+        fob.set_output_format("quaternion")
+        with pytest.raises(TrackerTimeout, match=r"no answer to POINT within 0.1 s: expected "
+                                                 r"8 byte\(s\), got 1 \(b'B'\)"):
+            fob.point()
+
+
 def test_opening_a_missing_port_is_reported():
     with pytest.raises(TrackerDisconnected, match="cannot open tracker port '/dev/no-such-tty'"):
         FlockOfBirds.open("/dev/no-such-tty")

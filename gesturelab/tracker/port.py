@@ -338,12 +338,18 @@ class FlockOfBirds:
             self.output_format, full_scale_inch=self.full_scale_inch, group_mode=self.group_mode
         )
 
-    def point(self) -> RecordBatch:
-        """POINT: one record (from every bird in group mode), waiting at most the timeout."""
+    def point(self, *, address: int | None = None) -> RecordBatch:
+        """POINT: one record, waiting at most the timeout.
+
+        In group mode every bird answers (`address` is then not allowed);
+        otherwise the master, or the bird at `address` on a flock.
+        """
+        if self.group_mode and address is not None:
+            raise ValueError("in group mode POINT reads every bird; do not pass an address")
         self._discard_input()
         parser = self._parser()
         want = len(self.birds) if self.group_mode else 1
-        self.send(Command.POINT)
+        self.send(Command.POINT, address=address)
         need = parser.record_length * want
         raw = self._read_exactly(need, "POINT")
         batch = parser.feed(raw)
