@@ -162,7 +162,7 @@ def check_gesture(
                 f"{list(skeleton.joint_names)}"
             )
             continue
-        if m.frame_time_s != ref.frame_time_s:
+        if not np.isclose(m.frame_time_s, ref.frame_time_s, rtol=1e-9, atol=0.0):
             problems.append(
                 f"{name} {v}: frame_time_s {m.frame_time_s} differs from {ref.frame_time_s} "
                 f"at vertex {gesture.vertices[0]}"

@@ -141,7 +141,9 @@ def test_wrong_joints_non_unit_and_flipped_quaternions_are_caught(lib):
     rot = np.array(m.rotations)
     rot[5:, 7] *= -1
     flipped = Motion._from_trusted(m.joint_names, rot, m.frame_time_s)
+    slower = Motion._from_trusted(m.joint_names, m.rotations, 0.04)
     for motion, expected in [
+        (slower, "wave (1, 1, 1): frame_time_s 0.04 differs from 0.02 at vertex (0, 0, 0)"),
         (scaled, "wave (1, 1, 1): quaternion norms depart from 1 by up to 0.001"),
         (
             flipped,
