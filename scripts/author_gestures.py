@@ -254,7 +254,7 @@ def wave(size: int, speed: int, force: int) -> Motion:
     """Right hand raised beside the head, forearm swinging in the frontal plane."""
     k = SPEED_SCALE[speed]
     abduct = lerp(60.0, 105.0, size)  # elbow below / above shoulder height
-    swing = lerp(12.0, 32.0, size)  # elbow flexion either side of the mean
+    swing = lerp(12.0, 25.0, size)  # elbow flexion either side of the mean
     tilt = -3.0 * size
 
     def at(delta: float) -> Key:
@@ -269,7 +269,10 @@ def wave(size: int, speed: int, force: int) -> Motion:
             torso={"head_tilt": tilt},
         )
 
-    stroke_finish = finish(STROKE_FINISH, force)
+    # The swings are short already; snapping them in 55% of their time would
+    # drive the elbow past 1300 deg/s in the fast large wave, so a forceful
+    # wave finishes each swing in 70% (peak elbow speed about 1000 deg/s).
+    stroke_finish = lerp(1.0, 0.7, force)
     segs = [Segment(at(0.0), 0.55 * k, finish(PREP_FINISH, force))]
     for _ in range(3):
         segs.append(Segment(at(-swing), 0.24 * k, stroke_finish))
