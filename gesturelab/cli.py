@@ -54,6 +54,26 @@ def _names(text: str) -> tuple[str, ...]:
     return names
 
 
+def _format_name(text: str) -> str:
+    from .tracker.protocol import OutputFormat
+
+    try:
+        OutputFormat.from_name(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def _hemisphere_name(text: str) -> str:
+    from .tracker.protocol import Hemisphere
+
+    try:
+        Hemisphere.from_name(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="gesturelab", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -80,6 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     dev.add_argument(
         "--format",
         default="quaternion",
+        type=_format_name,
         help="output format: quaternion, position/quaternion, angles, "
         "position/angles (default quaternion)",
     )
@@ -96,6 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
     dev.add_argument(
         "--hemisphere",
         default="forward",
+        type=_hemisphere_name,
         help="forward, aft, upper, lower, left or right (default forward)",
     )
     dev.add_argument(
@@ -186,6 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="emulator clock speed relative to real time (default 1)",
     )
     emu.add_argument("--emulate-seed", type=int, default=0)
+    emu.add_argument("--emulate-unplug-after-s", type=float, default=None,
+                     help="pull the emulated cable this many seconds into the stream "
+                          "(to try the fault path)")
     rec.set_defaults(handler=_record)
     return parser
 
@@ -281,14 +306,18 @@ def _record(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     with contextlib.ExitStack() as stack:
         url = args.port
         if args.emulate:
-            from .tracker.emulator import FlockEmulator, PtyEmulator
+            from .tracker.emulator import Fault, FlockEmulator, PtyEmulator
 
             try:
                 source = _emulated_source(args, skeleton, gesture_lib, reference, transmitter)
             except (KeyError, ValueError) as exc:
                 _err(f"cannot set up the emulator: {exc}")
                 return 1
-            emulator = FlockEmulator(source, addresses=birds)
+            faults = []
+            if args.emulate_unplug_after_s is not None:
+                n = round(args.emulate_unplug_after_s * args.rate_hz) * n_birds
+                faults.append(Fault.unplug(max(0, n - 1)))
+            emulator = FlockEmulator(source, addresses=birds, faults=faults)
             url = stack.enter_context(PtyEmulator(emulator, speed=args.emulate_speed)).port
             print(f"emulator on {url} ({n_birds} bird(s), speed x{args.emulate_speed:g})")
         total_s = args.reference_s + args.settle_s + args.duration_s

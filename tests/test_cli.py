@@ -76,6 +76,20 @@ def test_bad_vertex_and_unknown_gesture_are_reported(tmp_path, capsys):
     assert "no gesture named 'juggle'" in capsys.readouterr().err
 
 
+def test_an_unplugged_cable_keeps_the_partial_recording(tmp_path, capsys):
+    raw = tmp_path / "partial.npz"
+    code = main(["record", *FAST, *ARM, "--gesture", "nod", "--vertex", "0,0,0",
+                 "--library", str(tmp_path / "lib"), "--emulate-unplug-after-s", "1.5",
+                 "--raw-out", str(raw)])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "recording stopped after" in err and "failed mid-recording" in err
+    assert "partial recording" in err
+    rec = read_recording(raw)
+    assert 60 <= rec.n_frames <= 75  # about 1.5 s at 50 Hz, less what was in flight
+    assert not (tmp_path / "lib").exists()
+
+
 def test_a_missing_port_is_reported(tmp_path, capsys):
     code = main(["record", "--port", "/dev/no-such-tty", *ARM, "--gesture", "nod",
                  "--vertex", "0,0,0", "--library", str(tmp_path)])
@@ -94,6 +108,10 @@ def test_argument_errors_exit_with_status_2(tmp_path, capsys):
               "--library", str(tmp_path)])
     assert "expected comma-separated integers such as 1,0,1, got '0,x'" in (
         capsys.readouterr().err)
+    with pytest.raises(SystemExit):
+        main(["record", *FAST, "--joints", "chest", "--gesture", "nod", "--vertex", "0",
+              "--library", str(tmp_path), "--format", "matrix"])
+    assert "unknown output format 'matrix'" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         main([])
 
