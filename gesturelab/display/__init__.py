@@ -8,6 +8,15 @@ avatar and the trajectory plots.
 
 from .pad import PenPad, PointerCapture
 from .panel import FeaturesPanel
-from .workbench import Workbench
+from .wizard import CalibrationSession, CalibrationWizard
+from .workbench import TrajectoryPlots, Workbench
 
-__all__ = ["FeaturesPanel", "PenPad", "PointerCapture", "Workbench"]
+__all__ = [
+    "CalibrationSession",
+    "CalibrationWizard",
+    "FeaturesPanel",
+    "PenPad",
+    "PointerCapture",
+    "TrajectoryPlots",
+    "Workbench",
+]

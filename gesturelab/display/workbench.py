@@ -17,7 +17,9 @@ Two modes:
 
 from __future__ import annotations
 
+import asyncio
 import html
+import io
 from collections.abc import Callable
 from typing import Any, Literal
 
@@ -28,10 +30,89 @@ from ..pipeline import Pipeline, PipelineResult
 from .pad import PenPad
 from .panel import FeaturesPanel
 
-__all__ = ["Workbench"]
+__all__ = ["TrajectoryPlots", "Workbench"]
 
 Mode = Literal["letter", "select"]
 MODES = ("letter", "select")
+
+
+def _png(fig: Any) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=80)
+    return buf.getvalue()
+
+
+def _curve_joints(skeleton: Any, effector: str, *, n: int = 2) -> list[str]:
+    """The `n` joints above `effector` that bend (its parent, grandparent...)."""
+    j = skeleton.index(effector)
+    out = []
+    while len(out) < n and skeleton.parents[j] > 0:
+        j = skeleton.parents[j]
+        out.append(skeleton.joint_names[j])
+    return out[::-1] or [effector]
+
+
+class TrajectoryPlots(widgets.VBox):
+    """Joint angle curves and the end-effector path of each result, with its prototypes.
+
+    Drawn with `gesturelab.display.plots` into off-screen matplotlib figures
+    shown as images, so they look the same in JupyterLab, Voila and a
+    headless run. Unticking "update plots" skips the drawing (it costs tens of
+    milliseconds per letter in the kernel).
+    """
+
+    def __init__(self, skeleton: Any) -> None:
+        from matplotlib.figure import Figure
+
+        self.skeleton = skeleton
+        self._angles_fig = Figure(figsize=(8.4, 3.6))
+        self._path_fig = Figure(figsize=(7.0, 3.4))
+        self.angles = widgets.Image(format="png", layout=widgets.Layout(max_width="680px"))
+        self.path = widgets.Image(format="png", layout=widgets.Layout(max_width="560px"))
+        self.enabled = widgets.Checkbox(value=True, description="update plots", indent=False)
+        self.caption = widgets.HTML("<i>trajectories appear after the first gesture</i>")
+        self.n_drawn = 0
+        super().__init__(
+            [widgets.HBox([self.enabled, self.caption]), widgets.HBox([self.angles, self.path])]
+        )
+        self.add_class("gesturelab-plots")
+
+    def show_result(self, result: PipelineResult, gesture: Any) -> None:
+        if not self.enabled.value or result.motion is None:
+            return
+        from . import plots
+
+        effector = (
+            gesture.end_effectors[0] if gesture.end_effectors else self.skeleton.joint_names[-1]
+        )
+        joints = _curve_joints(self.skeleton, effector)
+        self._angles_fig.clear()
+        plots.joint_angle_figure(
+            gesture.prototypes, result.motion, joints, x="both", fig=self._angles_fig
+        )
+        self._path_fig.clear()
+        plots.end_effector_figure(
+            self.skeleton, result.motion, gesture.prototypes, joint=effector, fig=self._path_fig
+        )
+        self.angles.value = _png(self._angles_fig)
+        self.path.value = _png(self._path_fig)
+        at = ", ".join(f"{a} {v:.2f}" for a, v in result.params.items())
+        self.caption.value = f"<b>{html.escape(gesture.name)}</b> at {html.escape(at)}"
+        self.n_drawn += 1
+
+
+def _later(fn: Callable[[], None]) -> None:
+    """Run `fn` after the current kernel message is handled, or now without a loop.
+
+    The pad answers the browser once its ink callbacks return; drawing the
+    plots after that keeps them out of the pen-up latency.
+    """
+    try:
+        loop = asyncio.get_running_loop()
+    except RuntimeError:
+        fn()
+        return
+    loop.call_soon(fn)
 
 
 def _make_avatar(pipeline: Pipeline) -> Any:
@@ -54,7 +135,8 @@ class Workbench(widgets.VBox):
         The avatar view; by default `gesturelab.display.avatar.AvatarView`
         on the library's skeleton.
     plots : widget, optional
-        Trajectory plots; by default `gesturelab.display.plots` when present.
+        Trajectory plots with ``show_result(result, gesture)``; by default a
+        `TrajectoryPlots`.
     """
 
     def __init__(
@@ -156,12 +238,7 @@ class Workbench(widgets.VBox):
         return cls(Pipeline.from_sample_data(), **options)
 
     def _make_plots(self) -> Any:
-        try:
-            from . import plots as plots_module
-        except ImportError:
-            return None
-        factory = getattr(plots_module, "TrajectoryPlots", None)
-        return None if factory is None else factory(self.pipeline.library.skeleton)
+        return TrajectoryPlots(self.pipeline.library.skeleton)
 
     # ------------------------------------------------------------ callbacks
     def on_result(self, callback: Callable[[PipelineResult], None]) -> None:
@@ -276,7 +353,7 @@ class Workbench(widgets.VBox):
             )
             self.avatar.show_motion(result.motion, prototypes=gesture.prototypes, name=gesture.name)
             if self.plots is not None:
-                self.plots.show_result(result)
+                _later(lambda: self.plots.show_result(result, gesture))
         total = result.timings_s.get("total")
         took = "" if total is None else f" in {total * 1e3:.1f} ms"
         self.status.value = (

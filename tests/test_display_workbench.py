@@ -1,0 +1,133 @@
+"""The workbench's wiring: pad messages in, panel, avatar and plots out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pythreejs")
+pytest.importorskip("ipycanvas")
+
+from gesturelab.calibration import DEFAULT_AXES, POOLED, Calibration, Range
+from gesturelab.data import load_library
+from gesturelab.display.workbench import Workbench
+from gesturelab.ink import Ink
+from gesturelab.pipeline import Pipeline, default_stages
+from gesturelab.recognition import Recognizer
+
+
+def zigzag_rows(scale=100.0, dt_ms=10.0, t0=1000.0, pressure=0.5):
+    u = np.linspace(0.0, 1.0, 41)
+    return [
+        [20 + scale * ui, 40 + scale * 0.5 * abs((ui * 4) % 2 - 1), t0 + dt_ms * i, pressure, 5, 5]
+        for i, ui in enumerate(u)
+    ]
+
+
+def arch_rows(t0=1000.0):
+    a = np.linspace(np.pi, 0.0, 41)
+    return [
+        [60 + 50 * np.cos(ai), 200 - 100 * np.sin(ai), t0 + 10 * i, 0.5, 0, 0]
+        for i, ai in enumerate(a)
+    ]
+
+
+def as_ink(rows):
+    return Ink.from_points([np.array(rows)[:, :3]])
+
+
+@pytest.fixture(scope="module")
+def library():
+    return load_library()
+
+
+@pytest.fixture
+def wb(library):
+    cal = Calibration(
+        DEFAULT_AXES,
+        {POOLED: {"size": Range(1000.0, 8000.0, 32000.0), "speed": Range(1.0, 0.4, 0.2)}},
+    )
+    rec = Recognizer([as_ink(zigzag_rows()).with_label("w"), as_ink(arch_rows()).with_label("n")])
+    return Workbench(Pipeline(library, recognizer=rec, stages=default_stages(cal)))
+
+
+def write(wb, rows, pointer_type="mouse"):
+    pad = wb.pad
+    pad.handle_message({"kind": "down", "pointer_type": pointer_type, "points": rows[:1]})
+    if len(rows) > 2:
+        pad.handle_message({"kind": "move", "points": rows[1:-1]})
+    return pad.handle_message({"kind": "up", "points": rows[-1:], "end": True})
+
+
+def test_pen_letter_runs_the_pipeline_and_reaches_every_view(wb):
+    write(wb, zigzag_rows(pressure=0.7), pointer_type="pen")
+    res = wb.last_result
+    assert res.letter == "w" and res.gesture == "wave"
+    assert res.params["force"] == pytest.approx(0.7)
+    assert wb.avatar.motion is res.motion
+    assert wb.panel.last_result is res
+    assert wb.plots.n_drawn == 1 and wb.plots.angles.value[:4] == b"\x89PNG"
+    state = wb.state()
+    assert state["last"]["gesture"] == "wave"
+    assert state["pad"]["last_pointer_types"] == ["pen"]
+    assert state["pad"]["last_t_ms"][0] == 1000.0
+
+
+def test_first_frame_report_gives_pen_up_latency(wb):
+    write(wb, zigzag_rows(t0=5000.0))
+    up_ms = wb.pad.last_up_ms
+    assert up_ms == 5400.0
+    # What the avatar's conductor reports when the browser draws the clip.
+    wb.avatar.conductor._handle_custom_msg(
+        {"type": "first_frame", "token": 1, "name": "wave", "frame_ms": up_ms + 23.5}, []
+    )
+    assert wb.first_frame_latencies_ms == [("wave", pytest.approx(23.5))]
+
+
+def test_select_then_modulate_with_a_stroke_and_sliders(wb):
+    wb.select("b")
+    assert wb.mode == "select" and wb.gesture_choice.value == "bow"
+    write(wb, zigzag_rows(scale=200.0))
+    res = wb.last_result
+    assert res.recognition is None and res.gesture == "bow"
+    assert wb.param_sliders["size"].value == pytest.approx(round(res.params["size"], 2))
+    wb.param_sliders["speed"].value = 0.9
+    res = wb.last_result
+    assert res.ink is None and res.params == {
+        "size": pytest.approx(wb.param_sliders["size"].value),
+        "speed": 0.9,
+    }
+
+
+def test_next_letter_picks_the_gesture_in_select_mode(wb):
+    wb.mode = "select"
+    wb.pick_by_letter.value = True
+    write(wb, arch_rows())
+    assert wb.gesture_choice.value == "nod" and not wb.pick_by_letter.value
+    write(wb, zigzag_rows())  # now a 'w' only modulates the nod
+    assert wb.last_result.gesture == "nod"
+
+
+def test_tuning_a_range_redoes_the_last_letter(wb):
+    write(wb, zigzag_rows(scale=100.0))  # 5000 px^2
+    before = wb.last_result
+    wb.panel.range_sliders["size"].value = (1000.0, 5000.0)
+    after = wb.last_result
+    assert after is not before and after.params["size"] == pytest.approx(1.0)
+    assert after.recognition is before.recognition
+
+
+def test_unreadable_ink_is_reported_not_raised(wb):
+    rows = [[10, 10, 0.0, 0.5, 0, 0], [10, 10, 5.0, 0.5, 0, 0]]
+    assert write(wb, rows) is not None
+    assert wb.last_result is None and wb.errors
+    assert "color:#a33" in wb.status.value
+
+
+def test_bad_options(library, wb):
+    with pytest.raises(TypeError, match="expected a Pipeline, got str"):
+        Workbench("pipeline")
+    with pytest.raises(ValueError, match="mode must be one of"):
+        Workbench(wb.pipeline, mode="draw")
+    with pytest.raises(ValueError, match="mode must be one of"):
+        wb.mode = "x"
