@@ -3,7 +3,8 @@
 The stages, each a small pure function on rotations ``(frames, ..., 4)``:
 
 1. `rotations_on_grid`: sensor samples (with holes where records were lost)
-   slerped onto a uniform grid, by default 50 Hz whatever the device rate;
+   slerped onto a uniform grid, by default 50 Hz whatever the device rate
+   (a finished Motion at another rate: `gesturelab.library.resample_motion`);
 2. `smooth_rotations`: a Gaussian low-pass in the log map around each frame,
    iterated to the weighted intrinsic mean, so it stays on the rotation group
    and commutes with a fixed rotation on either side;
@@ -38,7 +39,6 @@ __all__ = [
     "align_takes",
     "angular_speed_rad_s",
     "detect_activity",
-    "resample_motion",
     "rotations_on_grid",
     "save_take",
     "smooth_rotations",
@@ -265,16 +265,6 @@ def align_takes(takes: Sequence[Motion], *, pre_roll_s: float = 0.1, post_roll_s
             raise ValueError(f"take {k}: {exc}") from None
         out.append(_trim_to_activity(m, act, pre_roll_s, post_roll_s))
     return out
-
-
-def resample_motion(motion: Motion, *, rate_hz: float = PROTOTYPE_RATE_HZ) -> Motion:
-    """The motion on a `rate_hz` grid (slerp per joint, linear root translation)."""
-    times, rot = rotations_on_grid(motion.times_s, motion.rotations, rate_hz=rate_hz)
-    trans = None
-    if motion.root_translation_m is not None:
-        trans = np.stack([np.interp(times, motion.times_s, motion.root_translation_m[:, i])
-                          for i in range(3)], axis=1)
-    return Motion(motion.joint_names, rot, 1.0 / rate_hz, trans)
 
 
 @dataclass(frozen=True)

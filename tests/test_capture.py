@@ -12,7 +12,6 @@ from gesturelab.capture import (
     align_takes,
     angular_speed_rad_s,
     detect_activity,
-    resample_motion,
     rotations_on_grid,
     save_take,
     smooth_rotations,
@@ -61,15 +60,6 @@ def test_grid_resampling_refuses_bad_input():
         rotations_on_grid([0.0, 0.0], quat.identity((2, 1)))
     with pytest.raises(ValueError, match="column 0 of the rotations has no valid sample"):
         rotations_on_grid([0.0, 1.0], np.full((2, 1, 4), np.nan))
-
-
-def test_resample_motion_100_to_50_hz():
-    t = np.arange(201) * 0.01
-    m = Motion(("a",), geodesic(t)[:, None], 0.01, root_translation_m=np.c_[t, 2 * t, 0 * t])
-    r = resample_motion(m, rate_hz=50.0)
-    assert r.frame_time_s == 0.02 and r.n_frames == 101 and r.duration_s == pytest.approx(2.0)
-    assert np.max(quat.angle_between(r.rotations[:, 0], geodesic(r.times_s))) < 1e-9
-    np.testing.assert_allclose(r.root_translation_m[:, 1], 2 * r.times_s, atol=1e-12)
 
 
 # -- smoothing -------------------------------------------------------------------
