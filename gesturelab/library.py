@@ -38,7 +38,7 @@ import numpy as np
 from . import quat
 from ._files import FileFormatError, read_json, read_npz, write_json_atomic, write_npz_atomic
 from .motion import Motion, PrototypeSet, Skeleton, Vertex, vertices
-from .skeleton import read_skeleton, write_skeleton
+from .skeleton import read_skeleton, upper_body_skeleton, write_skeleton
 
 __all__ = [
     "GESTURE_FILE",
@@ -348,8 +348,6 @@ def _ensure_skeleton(root: Path, joint_names: Sequence[str], skeleton: Skeleton 
                 f"{list(joint_names)}"
             )
         return
-    from .skeleton import upper_body_skeleton
-
     default = upper_body_skeleton()
     if default.joint_names != tuple(joint_names):
         raise ValueError(
@@ -403,8 +401,6 @@ def create_gesture(
     if skeleton is None and (root / SKELETON_FILE).exists():
         skeleton = read_skeleton(root / SKELETON_FILE)
     if skeleton is None:
-        from .skeleton import upper_body_skeleton
-
         skeleton = upper_body_skeleton()
     unknown = [j for j in end_effectors if j not in skeleton.joint_names]
     if unknown:
