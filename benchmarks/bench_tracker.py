@@ -79,7 +79,7 @@ def emulator_speed(seconds: float = 2.0) -> float:
     emu = FlockEmulator(src, addresses=range(1, BIRDS + 1))
     with PtyEmulator(emu, speed=50.0) as pty, FlockOfBirds.open(
             pty.port, addresses=range(1, BIRDS + 1)) as fob:
-        fob.configure(output_format=FMT)
+        fob.configure(output_format=FMT, autoconfig_wait_s=0.0)
         t0 = time.perf_counter()
         rec = fob.record(duration_s=seconds, rate_hz=50.0)
         dt = time.perf_counter() - t0

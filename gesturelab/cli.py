@@ -332,6 +332,7 @@ def _record(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                 full_scale_inch=args.scale_inch,
                 rate_hz=args.rate_hz,
                 hemisphere=args.hemisphere,
+                autoconfig_wait_s=0.0 if args.emulate else 0.35,
             )
             print(
                 f"tracker: {fob.model_id()} at {fob.measurement_rate_hz():g} Hz, "

@@ -34,7 +34,7 @@ def test_identity_and_configuration_of_a_flock():
         assert fob.model_id() == "6DFOB"
         assert fob.software_revision() == (3, 67)
         fob.configure(output_format="position/quaternion", full_scale_inch=72, rate_hz=60,
-                      hemisphere="upper")
+                      hemisphere="upper", autoconfig_wait_s=0.0)
         for a in (1, 2, 3):
             st = fob.status(address=a)
             assert st.output_format is OutputFormat.POSITION_QUATERNION
@@ -42,6 +42,8 @@ def test_identity_and_configuration_of_a_flock():
         assert fob.position_scale_inch() == 72.0
         assert fob.measurement_rate_hz() == 60.0
         assert fob.group_mode_enabled() is True
+        assert emu.autoconfigured
+        assert fob.flock_status() == {a: {"running": True, "sensor": True} for a in (1, 2, 3)}
         assert emu.birds[3].hemisphere is Hemisphere.UPPER
         fob.sleep()
         assert fob.status().sleeping
@@ -54,7 +56,7 @@ def test_point_in_group_mode_reads_every_bird():
     emu = FlockEmulator(src, addresses=(1, 2, 3))
     with PtyEmulator(emu, speed=SPEED) as pty, FlockOfBirds.open(pty.port,
                                                                  addresses=(1, 2, 3)) as fob:
-        fob.configure(output_format=OutputFormat.QUATERNION)
+        fob.configure(output_format=OutputFormat.QUATERNION, autoconfig_wait_s=0.0)
         batch = fob.point()
     assert batch.address.tolist() == [1, 2, 3]
     want = src.sample(0.0)[0]  # the first data request is the script's t = 0
@@ -67,7 +69,7 @@ def test_stream_recording_follows_the_device_timeline(fmt):
     emu = FlockEmulator(src, addresses=(1, 2))
     with PtyEmulator(emu, speed=SPEED) as pty, FlockOfBirds.open(pty.port,
                                                                  addresses=(1, 2)) as fob:
-        fob.configure(output_format=fmt, rate_hz=50)
+        fob.configure(output_format=fmt, rate_hz=50, autoconfig_wait_s=0.0)
         rec = fob.record(duration_s=2.0)
     assert rec.n_frames == 101 and rec.lost_frames == 0 and rec.dropped_bytes == 0
     assert rec.duration_s == pytest.approx(2.0)

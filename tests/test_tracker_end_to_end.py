@@ -34,7 +34,7 @@ def session():
     # the device runs at 100 Hz; the prototypes are 50 Hz
     emu = FlockEmulator(source, addresses=BIRDS, measurement_rate_hz=100.0)
     with PtyEmulator(emu, speed=20.0) as pty, FlockOfBirds.open(pty.port, addresses=BIRDS) as fob:
-        fob.configure(output_format="position/quaternion", rate_hz=100.0)
+        fob.configure(output_format="position/quaternion", rate_hz=100.0, autoconfig_wait_s=0.0)
         recording = fob.record(duration_s=source.duration_s)
     n_ref = int(0.8 * LEAD_S * recording.rate_hz)
     cal = SensorCalibration.from_reference_pose(

@@ -311,6 +311,7 @@ class FlockEmulator:
         self.silent = False
         self._pending_faults = sorted(self.faults, key=lambda f: f.record)
         self.error_code = 0
+        self.autoconfigured = self.standalone
 
     # -- clock and script ----------------------------------------------------
 
@@ -493,6 +494,8 @@ class FlockEmulator:
             self.measurement_rate_hz = value / 256.0
         elif parameter == Parameter.GROUP_MODE and value in (0, 1):
             self.group_mode = bool(value)
+        elif parameter == Parameter.FBB_AUTOCONFIG and value == len(self.birds):
+            self.autoconfigured = True
         else:
             self.error_code = 4
 

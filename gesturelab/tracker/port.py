@@ -271,6 +271,28 @@ class FlockOfBirds:
         self.group_mode = bool(self.examine(Parameter.GROUP_MODE)[0])
         return self.group_mode
 
+    def flock_status(self) -> dict[int, dict[str, bool]]:
+        """FLOCK SYSTEM STATUS: for each address that answers, whether it runs and has a sensor."""
+        raw = self.examine(Parameter.FLOCK_STATUS)
+        return {
+            a: {"running": bool(b & 0x40), "sensor": bool(b & 0x20)}
+            for a, b in enumerate(raw, start=1)
+            if b & 0x80
+        }
+
+    def auto_configure(self, n_birds: int, *, wait_s: float = 0.35) -> None:
+        """FBB AUTO-CONFIGURATION for one transmitter and `n_birds` sensors (sent to the master).
+
+        A flock needs it after power-on before its birds act together. The
+        device wants quiet of about 300 ms before and after; `wait_s` is
+        spent on each side (0 is fine for the emulator).
+        """
+        if not 1 <= int(n_birds) <= MAX_FBB_ADDRESS:
+            raise ValueError(f"expected 1..{MAX_FBB_ADDRESS} birds, got {n_birds!r}")
+        time.sleep(wait_s)
+        self.change(Parameter.FBB_AUTOCONFIG, int(n_birds))
+        time.sleep(wait_s)
+
     def set_group_mode(self, enabled: bool) -> None:
         """Group mode (sent to the master): one POINT or STREAM gets every bird's record."""
         self.change(Parameter.GROUP_MODE, int(bool(enabled)))
@@ -318,8 +340,12 @@ class FlockOfBirds:
         full_scale_inch: float = 36.0,
         rate_hz: float | None = 50.0,
         hemisphere: Hemisphere | str | None = Hemisphere.FORWARD,
+        autoconfig_wait_s: float = 0.35,
     ) -> None:
-        """Typical set-up: run, format, scaling, hemisphere, rate, group mode for a flock."""
+        """Typical set-up: run, format, scaling, hemisphere, rate; for a flock first
+        auto-configuration (see `auto_configure`, `autoconfig_wait_s`), then group mode."""
+        if self.addresses is not None and len(self.addresses) > 1:
+            self.auto_configure(max(self.addresses), wait_s=autoconfig_wait_s)
         self.run()
         self.set_output_format(output_format)
         self.set_position_scale_inch(full_scale_inch)

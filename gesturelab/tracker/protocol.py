@@ -96,6 +96,7 @@ class Parameter:
     HEMISPHERE = 22
     GROUP_MODE = 35
     FLOCK_STATUS = 36
+    FBB_AUTOCONFIG = 50
 
 
 #: Reply length in bytes of EXAMINE VALUE for the parameters above.
@@ -117,6 +118,7 @@ CHANGE_DATA_BYTES = {
     Parameter.POSITION_SCALING: 2,
     Parameter.MEASUREMENT_RATE: 2,
     Parameter.GROUP_MODE: 1,
+    Parameter.FBB_AUTOCONFIG: 1,
 }
 
 
