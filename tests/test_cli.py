@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -13,6 +15,8 @@ from gesturelab.tracker.recording import read_recording
 
 ARM = ["--birds", "1,2,3,4", "--joints", "chest,right_upper_arm,right_forearm,right_hand"]
 FAST = ["--emulate", "--emulate-speed", "20"]
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a POSIX pseudo-terminal")
 
 
 def expected_take(gesture, vertex):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -16,6 +18,8 @@ from gesturelab.tracker.port import (
 from gesturelab.tracker.protocol import Hemisphere, OutputFormat
 
 SPEED = 10.0  # emulator seconds per real second
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a POSIX pseudo-terminal")
 
 
 def synthetic(n=1):

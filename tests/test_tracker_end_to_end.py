@@ -3,6 +3,8 @@ emulator over a pty by the real driver, calibrated, smoothed, aligned and compar
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
@@ -18,6 +20,8 @@ JOINTS = ("chest", "head", "right_upper_arm", "right_forearm", "right_hand")
 BIRDS = (1, 2, 3, 4, 5)
 LEAD_S, TAIL_S = 1.0, 0.6
 NOISE_DEG = 0.3
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "openpty"), reason="needs a POSIX pseudo-terminal")
 
 
 @pytest.fixture(scope="module")
