@@ -159,7 +159,10 @@ def feature_matrix(inks: Sequence[Ink], names: Sequence[str]) -> NDArray[np.floa
         if not isinstance(ink, Ink):
             raise TypeError(f"item {i} is a {type(ink).__name__}, not an Ink")
         ordered = ink.in_time_order()
-        out[i] = [f.func(ordered) for f in feats]
+        try:
+            out[i] = [f.func(ordered) for f in feats]
+        except FeatureError as exc:
+            raise FeatureError(f"ink {i}: {exc}") from None
     return out
 
 

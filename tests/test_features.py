@@ -196,6 +196,8 @@ def test_feature_matrix_equals_the_loop() -> None:
         np.testing.assert_allclose(m[i], [compute_feature(ink, n) for n in names])
     with pytest.raises(TypeError, match="item 0 is a str, not an Ink"):
         feature_matrix(["x"], names)
+    with pytest.raises(FeatureError, match="ink 1: mean_speed_px_s needs a positive"):
+        feature_matrix([L_INK, ink_of([(0, 0, 0)])], names)
 
 
 def test_registry_lists_documented_features_with_units() -> None:
