@@ -11,6 +11,7 @@ import io
 import json
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +47,10 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
+        # mkstemp makes the file private (0600); keep a replaced file's mode,
+        # give a new one the usual 0644.
+        mode = target.stat().st_mode & 0o777 if target.exists() else 0o644
+        os.chmod(tmp, mode)
         os.replace(tmp, target)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -142,7 +147,7 @@ def read_npz(path: str | os.PathLike, *, required: dict[str, int] | None = None)
         raise
     except ValueError as exc:
         raise FileFormatError(p, f"not a readable .npz without pickle ({exc})") from None
-    except (OSError, EOFError) as exc:
+    except (OSError, EOFError, zipfile.BadZipFile) as exc:
         raise FileFormatError(p, f"not a readable .npz ({exc})") from None
     for key, ndim in (required or {}).items():
         if key not in arrays:

@@ -108,6 +108,7 @@ def test_atomic_json_keeps_the_old_file_when_the_new_value_is_bad(tmp_path):
         write_json_atomic(path, {"format": "x", "version": 1, "value": float("nan")})
     assert json.loads(path.read_text())["value"] == 1
     assert sorted(p.name for p in tmp_path.iterdir()) == ["profile.json"]
+    assert path.stat().st_mode & 0o777 == 0o644
 
 
 @pytest.mark.parametrize(
@@ -141,6 +142,10 @@ def test_npz_round_trip_and_no_pickle(tmp_path):
     np.savez(tmp_path / "pickled.npz", x=np.array([{}], dtype=object))
     with pytest.raises(FileFormatError, match="without pickle"):
         read_npz(tmp_path / "pickled.npz")
+    good = path.read_bytes()
+    (tmp_path / "truncated.npz").write_bytes(good[: len(good) // 2])
+    with pytest.raises(FileFormatError, match=r"truncated\.npz: not a readable \.npz"):
+        read_npz(tmp_path / "truncated.npz")
     (tmp_path / "junk.npz").write_bytes(b"not a zip")
     with pytest.raises(FileFormatError, match=r"junk\.npz"):
         read_npz(tmp_path / "junk.npz")
