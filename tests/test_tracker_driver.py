@@ -115,6 +115,18 @@ def test_a_long_stall_interrupts_the_recording_but_keeps_it():
     assert e.value.recording.frame_index.tolist() == list(range(26))
 
 
+def test_a_stream_of_the_wrong_format_is_reported_not_waited_on():
+    emu = FlockEmulator(synthetic(1))
+    with PtyEmulator(emu, speed=SPEED) as pty, FlockOfBirds.open(pty.port,
+                                                                 timeout_s=0.3) as fob:
+        fob.set_output_format("quaternion")
+        fob.send(OutputFormat.ANGLES.command)  # the device now sends 6-byte records
+        with pytest.raises(RecordingInterrupted,
+                           match=r"0 frames kept\): bytes arrive but no valid quaternion "
+                                 r"record for 0.3 s \(\d+ bytes dropped\): wrong baud rate"):
+            fob.record(duration_s=5.0)
+
+
 def test_a_device_that_stops_answering_is_reported():
     emu = FlockEmulator(synthetic(1), faults=[Fault.silence(0)])
     with PtyEmulator(emu, speed=SPEED) as pty, FlockOfBirds.open(pty.port,

@@ -410,7 +410,8 @@ class FlockOfBirds:
         Raises
         ------
         RecordingInterrupted
-            On a stall or a port failure, with the frames received so far.
+            On a stall, bytes without valid records, a port failure or
+            Ctrl-C, with the frames received so far.
         """
         if not duration_s > 0:
             raise ValueError(f"expected a positive duration_s, got {duration_s!r}")
@@ -434,7 +435,7 @@ class FlockOfBirds:
 
         self._discard_input()
         self.send(Command.STREAM)
-        last_byte = time.monotonic()
+        last_byte = last_record = time.monotonic()
         self._set_timeout(min(stall, 0.05))
         try:
             while assembler.n_frames == 0 or assembler.last_cycle < want_cycles - 1:
@@ -447,18 +448,30 @@ class FlockOfBirds:
                 now = time.monotonic()
                 if data:
                     last_byte = now
-                    assembler.add(parser.feed(data))
-                    if on_frames is not None:
-                        on_frames(assembler.n_frames)
-                elif now - last_byte > stall:
+                    if assembler.add(parser.feed(data)):
+                        last_record = now
+                        if on_frames is not None:
+                            on_frames(assembler.n_frames)
+                if now - last_byte > stall:
                     raise TrackerTimeout(f"the tracker stopped sending: no byte for {stall} s")
-        except TrackerError as exc:
+                if now - last_record > stall:
+                    raise TrackerTimeout(
+                        f"bytes arrive but no valid {self.output_format.name.lower()} record "
+                        f"for {stall} s ({parser.dropped_bytes} bytes dropped): wrong baud "
+                        "rate, output format or group mode?"
+                    )
+        except (TrackerError, KeyboardInterrupt) as exc:
+            if isinstance(exc, TrackerError):
+                cause = exc
+            else:
+                cause = TrackerError("interrupted by the user")
+                self._stop_stream()
             rec = result()
             raise RecordingInterrupted(
                 f"recording stopped after {rec.duration_s:.2f} s of {duration_s} s "
-                f"({rec.n_frames} frames kept): {exc}",
+                f"({rec.n_frames} frames kept): {cause}",
                 rec,
-                exc,
+                cause,
             ) from exc
         finally:
             self._set_timeout(self.timeout_s)
