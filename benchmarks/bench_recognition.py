@@ -32,6 +32,7 @@ from gesturelab.ink_io import DOLLAR1_SPEEDS, load_dollar1
 from gesturelab.recognition import (
     DEFAULT_THRESHOLD,
     Recognizer,
+    default_recognizer,
     naive_cloud_distance,
 )
 
@@ -102,6 +103,62 @@ def rejection(by_cell, rng, reps):
     return np.array(correct), np.array(wrong), np.array(outside)
 
 
+def rejection_user_independent(gestures, rng, reps):
+    """As `rejection`, with 5 templates per known shape from the other writers."""
+    correct, wrong, outside = [], [], []
+    shapes = sorted({g.shape for g in gestures})
+    for held in sorted({g.subject for g in gestures}):
+        pool = defaultdict(list)
+        for g in gestures:
+            if g.subject != held:
+                pool[g.shape].append(g.ink)
+        tests = [g.ink for g in gestures if g.subject == held]
+        for _ in range(reps):
+            known = set(rng.choice(shapes, size=len(shapes) // 2, replace=False).tolist())
+            templates = [
+                pool[s][i] for s in sorted(known) for i in rng.permutation(len(pool[s]))[:5]
+            ]
+            rec = Recognizer(templates, threshold=0.0)
+            for i in rng.choice(len(tests), size=48, replace=False):
+                r = rec.recognize(tests[i])
+                if tests[i].label not in known:
+                    outside.append(r.score)
+                elif r.best_label == tests[i].label:
+                    correct.append(r.score)
+                else:
+                    wrong.append(r.score)
+    return np.array(correct), np.array(wrong), np.array(outside)
+
+
+def print_scores(correct, wrong, outside):
+    for name, s in (("known, right", correct), ("known, wrong", wrong), ("unknown", outside)):
+        if len(s):
+            q = np.percentile(s, [1, 5, 25, 50, 75, 95])
+            print(f"   {name:>13} (n={len(s):5d}): 1/5/25/50/75/95% = "
+                  + " ".join(f"{v:.3f}" for v in q))
+    print(f"   {'threshold':>9} {'right kept':>11} {'wrong kept':>11} {'unknown kept':>13}")
+    for th in (0.3, 0.4, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75):
+        mark = "  <- default" if th == DEFAULT_THRESHOLD else ""
+        print(f"   {th:9.2f} {100 * np.mean(correct >= th):10.1f}% "
+              f"{100 * np.mean(wrong >= th) if len(wrong) else 0.0:10.1f}% "
+              f"{100 * np.mean(outside >= th):12.1f}%{mark}")
+
+
+def default_letters_on_dollar1(gestures):
+    """The authored letter templates against real pen shapes: x and circle
+    are letters (x, o); the other 14 shapes are outside the alphabet."""
+    rec = default_recognizer(threshold=0.0)
+    as_letter = {"x": "x", "circle": "o"}
+    inside, outside = defaultdict(list), defaultdict(list)
+    for g in gestures[::3]:
+        r = rec.recognize(g.ink)
+        if g.shape in as_letter:
+            inside[g.shape].append((r.best_label == as_letter[g.shape], r.score))
+        else:
+            outside[g.shape].append(r.score)
+    return inside, outside
+
+
 def time_per_call(fn, items, repeat):
     """Median over `repeat` passes of the mean seconds per call."""
     passes = []
@@ -142,19 +199,24 @@ def main(argv=None) -> None:
         ui = user_independent(gestures, rng, max(1, args.reps // 4), n_tmpl)
         print(f"   {n_tmpl:>2} templates per class: {100 * np.mean(ui):.2f}% of {len(ui)}")
 
-    print("\n3. scores: half the shapes known (5 templates each), the others unknown")
-    correct, wrong, outside = rejection(by_cell, rng, max(1, args.reps // 2))
-    for name, s in (("known, right", correct), ("known, wrong", wrong), ("unknown", outside)):
-        if len(s):
-            q = np.percentile(s, [5, 25, 50, 75, 95])
-            print(f"   {name:>13} (n={len(s):4d}): 5/25/50/75/95% = "
-                  + " ".join(f"{v:.3f}" for v in q))
-    print(f"   {'threshold':>9} {'right kept':>11} {'wrong kept':>11} {'unknown kept':>13}")
-    for th in (0.3, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7):
-        mark = "  <- default" if th == DEFAULT_THRESHOLD else ""
-        print(f"   {th:9.2f} {100 * np.mean(correct >= th):10.1f}% "
-              f"{100 * np.mean(wrong >= th) if len(wrong) else 0.0:10.1f}% "
-              f"{100 * np.mean(outside >= th):12.1f}%{mark}")
+    print("\n3a. scores, user-dependent: half the shapes known (5 templates each)")
+    print_scores(*rejection(by_cell, rng, max(1, args.reps // 2)))
+    print("\n3b. scores, user-independent: half the shapes known (5 templates each)")
+    print_scores(*rejection_user_independent(gestures, rng, max(1, args.reps // 4)))
+    print("\n3c. the authored default letters against real pen shapes (every third file)")
+    inside, outside = default_letters_on_dollar1(gestures)
+    for shape, got in sorted(inside.items()):
+        right = np.array([ok for ok, _ in got])
+        score = np.array([sc for _, sc in got])
+        print(f"   {shape:>17} as a letter: right {100 * right.mean():5.1f}%, kept at the "
+              f"default threshold {100 * np.mean(right & (score >= DEFAULT_THRESHOLD)):5.1f}%, "
+              f"median score {np.median(score):.3f}")
+    every = np.concatenate([np.array(v) for v in outside.values()])
+    print(f"   {'14 other shapes':>17}: kept at the default threshold "
+          f"{100 * np.mean(every >= DEFAULT_THRESHOLD):5.1f}%, median score "
+          f"{np.median(every):.3f}")
+    for shape, sc in sorted(outside.items()):
+        print(f"   {shape:>17}: kept {100 * np.mean(np.array(sc) >= DEFAULT_THRESHOLD):5.1f}%")
 
     print("\n4. time per recognition, 16 classes x 5 templates (writer 2, medium speed)")
     cell = by_cell[min(by_cell)]

@@ -79,8 +79,11 @@ SCORE_SCALE = 0.2
 #: Matching steps at which `Recognizer` drops lanes that can no longer win.
 CHECK_STEPS = (6, 12, 18, 24)
 
+#: Lanes per label matched first, to bound what the others must beat.
+SEEDS_PER_LABEL = 3
+
 #: Results scoring below this have no label; see docs/recognition.md.
-DEFAULT_THRESHOLD = 0.5
+DEFAULT_THRESHOLD = 0.6
 
 
 # --------------------------------------------------------------------------
@@ -284,7 +287,12 @@ class _CloudSet:
     ``(direction * T + t) * S + s``.
     """
 
-    def __init__(self, clouds: NDArray[np.float64], epsilon: float = EPSILON) -> None:
+    def __init__(
+        self,
+        clouds: NDArray[np.float64],
+        epsilon: float = EPSILON,
+        checks: tuple[int, ...] = CHECK_STEPS,
+    ) -> None:
         n_t, n, _ = clouds.shape
         self.n_templates, self.n_points = n_t, n
         sq = np.sum(clouds * clouds, axis=-1)
@@ -302,28 +310,32 @@ class _CloudSet:
         )
         self.weights = match_weights(n)
         self.starts = start_indices(n, epsilon)
+        self.checks = tuple(k for k in checks if 0 < k < n)
         n_s = len(self.starts)
+        # tail_weights[c][i, s]: the weight of point i in a lane starting at
+        # s, counting only the matches from step checks[c - 1] on (c = 0: all).
         k = (np.arange(n)[:, None] - self.starts[None, :]) % n
-        self._start_weights = self.weights[k]
+        self._tail_weights = np.concatenate(
+            [np.where(k >= first, self.weights[k], 0.0) for first in (0, *self.checks)], axis=1
+        )
         direction, template, start = np.meshgrid([0, 1], np.arange(n_t), self.starts, indexing="ij")
         self.lane_template = template.reshape(-1)
-        self._lane_row0 = (direction * n * n_t + template).reshape(-1)
-        self._lane_start = start.reshape(-1)
+        # lane_rows[lane, k]: the row a lane reads at step k.
+        row0 = (direction * n * n_t + template).reshape(-1, 1)
+        self._lane_rows = row0 + ((start.reshape(-1, 1) + np.arange(n)) % n) * n_t
         self.n_lanes = 2 * n_t * n_s
-        self._steps = np.arange(n)
 
-    def rows(self, points: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray]:
-        """Squared-distance rows, nearest-neighbour distance per row, lane bounds.
+    def rows(self, points: NDArray[np.float64]) -> tuple[NDArray, NDArray]:
+        """Squared-distance rows and lower bounds of every lane.
 
         Returns
         -------
         rows : ndarray, shape (2 n T, n)
-        nearest : ndarray, shape (2 n T,)
-            The distance from each row's point to the nearest point of the
-            other cloud.
-        bound : ndarray, shape (n_lanes,)
-            $Q's lower bound of each lane's greedy sum: the same weights
-            applied to nearest-neighbour distances, which no match beats.
+        bounds : ndarray, shape (n_lanes, 1 + len(checks))
+            Column 0: $Q's lower bound of each lane's greedy sum, its weights
+            applied to nearest-neighbour distances (which no match beats).
+            Column ``c + 1``: the same over the matches from step
+            ``checks[c]`` on, for early abandoning.
         """
         n, n_t = self.n_points, self.n_templates
         sq = np.sum(points * points, axis=-1)
@@ -338,7 +350,7 @@ class _CloudSet:
             np.vstack([-2.0 * points.T, sq, np.ones(n)]),
             out=rows[n * n_t :],
         )
-        # [direction, t, point]: the nearest neighbour of each point, squared.
+        # [direction, t, point]: each point's nearest neighbour in the other cloud.
         near = np.stack(
             [
                 rows[n * n_t :].reshape(n, n_t, n).min(axis=0),
@@ -346,85 +358,77 @@ class _CloudSet:
             ]
         )
         np.sqrt(np.maximum(near, 0.0, out=near), out=near)
-        nearest = near.transpose(0, 2, 1).reshape(-1)
-        bound = near.reshape(2 * n_t, n)
-        return rows, nearest, (bound @ self._start_weights).reshape(-1)
+        bounds = near.reshape(2 * n_t, n) @ self._tail_weights  # (2T, (1 + C) S)
+        n_s = len(self.starts)
+        bounds = bounds.reshape(2 * n_t, -1, n_s).transpose(0, 2, 1).reshape(self.n_lanes, -1)
+        return rows, bounds
 
     def greedy(
         self,
         rows: NDArray,
-        nearest: NDArray,
         lanes: NDArray[np.int64],
-        bound: NDArray | None = None,
-        checks: tuple[int, ...] = CHECK_STEPS,
+        limit: NDArray | None = None,
+        bounds: NDArray | None = None,
     ) -> tuple[NDArray[np.int64], NDArray[np.float64]]:
         """$P's greedy cloud distance for several lanes at once.
 
         Parameters
         ----------
-        rows, nearest : from `rows`
+        rows : from `rows`
         lanes : ndarray of int, shape (B,)
-        bound : ndarray, shape (B,), optional
+        limit : ndarray, shape (B,), optional
             Early abandoning: at the `checks` steps, a lane whose partial sum
-            plus the lower bound of its remaining matches reaches its bound
-            is dropped (its distance could only be >= bound).
-        checks : tuple of int
-            Increasing steps in ``1 .. n - 1``.
+            plus the lower bound of its remaining matches reaches its limit
+            is dropped (its distance could only be >= limit).
+        bounds : ndarray, shape (n_lanes, 1 + len(checks))
+            From `rows`; needed with `limit`.
 
         Returns
         -------
         lanes : ndarray of int, shape (B',)
-            The lanes matched to the end (all of them without `bound`).
+            The lanes matched to the end (all of them without `limit`).
         distance : ndarray, shape (B',)
         """
-        n, n_t, w = self.n_points, self.n_templates, self.weights
+        n, w = self.n_points, self.weights
         b = len(lanes)
-        # state[:n, b] are the rows lane b reads at each step, state[n:2n, b]
-        # the columns it picked, state[2n, b] the lane: one array to compact.
-        state = np.empty((2 * n + 1, b), dtype=np.intp)
-        np.add(
-            self._lane_row0[lanes],
-            ((self._lane_start[lanes] + self._steps[:, None]) % n) * n_t,
-            out=state[:n],
-        )
-        state[2 * n] = lanes
+        # One array per lane to compact when lanes are dropped: the rows it
+        # reads at each step, the columns it picked, and the lane itself.
+        state = np.empty((b, 2 * n + 1), dtype=np.intp)
+        state[:, :n] = self._lane_rows[lanes]
+        state[:, 2 * n] = lanes
         taken = np.zeros((b, n))
-        flat = np.arange(0, b * n, n)
-        if bound is not None and b:
-            steps = [k for k in checks if 0 < k < n]
-            # scores[0]: partial sums, [1]: bounds, [2 + c]: the lower bound
-            # of the matches from checks[c] on.
-            tail = np.cumsum((w[:, None] * nearest[state[:n]])[::-1], axis=0)[::-1]
-            scores = np.concatenate([np.zeros((1, b)), bound[None, :], tail[steps]])
-            checked = 0
-        else:
-            steps = []
+        lane = np.arange(b)
+        steps = list(self.checks) if limit is not None and b else []
+        if steps:
+            # scores[:, 0]: partial sums, [:, 1]: limits, [:, 1 + c]: the
+            # lower bound of the matches from checks[c] on.
+            scores = np.column_stack([np.zeros(b), limit, bounds[lanes, 1:]])
+            checked, c = 0, 0
         for k in range(n):
             if steps and k == steps[0]:
-                c = len(scores) - 2 - len(steps)
-                steps = steps[1:]
-                got = rows[state[checked:k], state[n + checked : n + k]]
-                scores[0] += w[checked:k] @ np.sqrt(np.maximum(got, 0.0, out=got), out=got)
-                checked = k
-                keep = scores[0] + scores[2 + c] < scores[1]
+                steps.pop(0)
+                got = rows[state[:, checked:k], state[:, n + checked : n + k]]
+                scores[:, 0] += np.sqrt(np.maximum(got, 0.0, out=got), out=got) @ w[checked:k]
+                checked, c = k, c + 1
+                keep = scores[:, 0] + scores[:, 1 + c] < scores[:, 1]
                 if not keep.all():
-                    state, taken, scores = state[:, keep], taken[keep], scores[:, keep]
-                    b = state.shape[1]
+                    state, taken, scores = state[keep], taken[keep], scores[keep]
+                    b = len(state)
                     if b == 0:
-                        return state[2 * n], np.zeros(0)
-                    flat = np.arange(0, b * n, n)
-            row = rows.take(state[k], axis=0)
+                        return state[:, 2 * n], np.zeros(0)
+                    lane = np.arange(b)
+            row = rows.take(state[:, k], axis=0)
             row += taken
             j = row.argmin(axis=1)
-            state[n + k] = j
-            taken.reshape(-1)[flat + j] = np.inf
-        got = rows[state[:n], state[n : 2 * n]]
-        return state[2 * n].copy(), w @ np.sqrt(np.maximum(got, 0.0, out=got), out=got)
+            state[:, n + k] = j
+            taken[lane, j] = np.inf
+        got = rows[state[:, :n], state[:, n : 2 * n]]
+        return state[:, 2 * n], np.sqrt(np.maximum(got, 0.0, out=got), out=got) @ w
 
     def distances(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
         """Every lane matched; the minimum per template, shape (T,)."""
-        rows, nearest, _ = self.rows(points)
-        _, d = self.greedy(rows, nearest, np.arange(self.n_lanes))
+        rows, _ = self.rows(points)
+        _, d = self.greedy(rows, np.arange(self.n_lanes))
         return d.reshape(2, self.n_templates, -1).min(axis=(0, 2))
 
 
@@ -654,6 +658,14 @@ class Recognizer:
         self._cset = _CloudSet(clouds, self.epsilon)
         self._label_of = np.array([self.labels.index(lab) for lab in labels])
         self._lane_label = self._label_of[self._cset.lane_template]
+        # label_lanes[l]: the lanes of label l, padded with a lane index one
+        # past the end (whose bound is set to inf when seeding).
+        per_label = [np.flatnonzero(self._lane_label == lab) for lab in range(len(self.labels))]
+        width = max(len(x) for x in per_label)
+        self._label_lanes = np.full((len(per_label), width), self._cset.n_lanes)
+        for lab, x in enumerate(per_label):
+            self._label_lanes[lab, : len(x)] = x
+        self._n_seeds = min(SEEDS_PER_LABEL, min(len(x) for x in per_label))
 
     @classmethod
     def from_inks(cls, inks: Iterable[Ink], **options) -> Recognizer:
@@ -727,15 +739,18 @@ class Recognizer:
         best label and its own label's best so far.
         """
         cset = self._cset
-        rows, nearest, bound = cset.rows(points)
+        rows, bounds = cset.rows(points)
+        bound = bounds[:, 0]
         n_labels = len(self.labels)
-        # Round 1: the lane of lowest bound of every label gives each label
-        # an upper bound, and the second smallest of them bounds the answer.
-        order = np.argsort(bound, kind="stable")
-        _, first = np.unique(self._lane_label[order], return_index=True)
-        seeds = order[first]  # one per label, in label order
-        lanes1, dist1 = cset.greedy(rows, nearest, seeds)
-        best = dist1
+        # Round 1: the few lanes of lowest bound of every label give each
+        # label an upper bound; the second smallest of them bounds the answer.
+        padded = np.append(bound, np.inf)[self._label_lanes]
+        k = self._n_seeds
+        pick = np.argpartition(padded, k - 1, axis=1)[:, :k] if k < padded.shape[1] else None
+        seeds = (self._label_lanes if pick is None else
+                 np.take_along_axis(self._label_lanes, pick, axis=1)).reshape(-1)
+        lanes1, dist1 = cset.greedy(rows, seeds)
+        best = dist1.reshape(n_labels, -1).min(axis=1)
         second = np.partition(best, 1)[1] if n_labels > 1 else np.inf
         # Round 2: every other lane that could still beat its label's best
         # or the second best, abandoned early once it cannot.
@@ -743,7 +758,7 @@ class Recognizer:
         todo = bound < limit
         todo[seeds] = False
         lanes2 = np.flatnonzero(todo)
-        lanes2, dist2 = cset.greedy(rows, nearest, lanes2, limit[lanes2])
+        lanes2, dist2 = cset.greedy(rows, lanes2, limit[lanes2], bounds)
         lanes = np.concatenate([lanes1, lanes2])
         dist = np.concatenate([dist1, dist2])
         # Per label, the smallest distance (ties to the earlier lane).
