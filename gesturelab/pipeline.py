@@ -194,23 +194,34 @@ class Stages:
         """Calibration axis name -> the feature it reads."""
         return {a.name: a.feature for a in self.calibration.axes}
 
-    def range(self, axis: str) -> tuple[float, float]:
-        """The pooled range of `axis` as (smaller, larger) feature values."""
-        rng = self.calibration.range(axis)
+    def range(self, axis: str, *, letter: str | None = None) -> tuple[float, float]:
+        """The range `letter` uses on `axis` (pooled if it has none), as (smaller, larger)."""
+        rng = self.calibration.range(axis, letter=letter)
         return (min(rng.low, rng.high), max(rng.low, rng.high))
+
+    def ranges_for(self, letter: str | None) -> dict[str, tuple[float, float]]:
+        return {a: self.range(a, letter=letter) for a in self.axes}
 
     @property
     def ranges(self) -> dict[str, tuple[float, float]]:
-        return {a: self.range(a) for a in self.axes}
+        """The pooled ranges."""
+        return self.ranges_for(None)
 
-    def with_range(self, axis: str, low_high: tuple[float, float]) -> Stages:
-        """The same stages with `axis`'s pooled range spanning `low_high`.
+    def tuned_letter(self, letter: str | None) -> str | None:
+        """Whose range a slider edits for `letter`: its own if calibrated, else the pool."""
+        has = getattr(self.calibration, "has_letter", None)
+        return letter if letter is not None and has is not None and has(letter) else None
+
+    def with_range(
+        self, axis: str, low_high: tuple[float, float], *, letter: str | None = None
+    ) -> Stages:
+        """The same stages with one range spanning `low_high`.
 
         `low_high` is (smaller, larger) in the feature's unit, as a range
         slider gives it; which end is the axis's 0 follows the axis's
         orientation (for speed the larger duration is the slow end). The
         usual anchor is kept if it still lies inside, else set half-way in
-        the axis's scale.
+        the axis's scale. `letter` None edits the pooled range.
         """
         from .calibration import Range
 
@@ -220,12 +231,12 @@ class Stages:
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise ValueError(f"range of {axis!r} must be finite with low < high, got {(lo, hi)}")
         ax = self.calibration.axis(axis)
-        old = self.calibration.range(axis)
-        usual = old.usual
+        usual = self.calibration.range(axis, letter=letter).usual
         if not lo < usual < hi:
             usual = float(np.sqrt(lo * hi)) if ax.scale == "log" and lo > 0 else (lo + hi) / 2
         low, high = (lo, hi) if ax.increasing else (hi, lo)
-        return replace(self, calibration=self.calibration.with_range(axis, Range(low, usual, high)))
+        cal = self.calibration.with_range(axis, Range(low, usual, high), letter=letter)
+        return replace(self, calibration=cal)
 
 
 class Pipeline:
@@ -327,9 +338,11 @@ class Pipeline:
             raise TypeError(f"expected Stages, got {type(stages).__name__}")
         self.stages = stages
 
-    def tune_range(self, axis: str, low_high: tuple[float, float]) -> None:
-        """Change one calibration axis's pooled range (the panel's sliders)."""
-        self.stages = self.stages.with_range(axis, low_high)
+    def tune_range(
+        self, axis: str, low_high: tuple[float, float], *, letter: str | None = None
+    ) -> None:
+        """Change one calibration range (the panel's sliders); `letter` None: the pooled one."""
+        self.stages = self.stages.with_range(axis, low_high, letter=letter)
 
     def rerun(self, result: PipelineResult) -> PipelineResult:
         """`result`'s ink through the current stages, keeping its gesture choice.
@@ -461,11 +474,12 @@ class Pipeline:
 #: Features shown beside the calibrated ones.
 DISPLAY_FEATURES = ("mean_speed_px_s", "pressure_mean", "slant_rad", "n_strokes")
 
-#: Pooled anchors for a writer who has not calibrated, on a 480 x 320 px pad:
-#: bounding-box areas (px^2) of a small, usual and large letter and the
-#: durations (s) of a slow, usual and fast one.
-DEFAULT_SIZE_AREA_PX2 = (1_600.0, 10_000.0, 40_000.0)
-DEFAULT_DURATION_S = (1.6, 0.7, 0.3)
+#: Pooled anchors for a writer who has not calibrated, on a 480 x 360 px pad
+#: (the size the default templates were written on): bounding-box areas
+#: (px^2) of a small, usual and large letter and the durations (s) of a
+#: slow, usual and fast one, near those of the default templates.
+DEFAULT_SIZE_AREA_PX2 = (2_000.0, 7_000.0, 25_000.0)
+DEFAULT_DURATION_S = (2.0, 0.9, 0.4)
 
 
 def default_calibration() -> Any:
@@ -475,7 +489,7 @@ def default_calibration() -> Any:
     return Calibration(
         DEFAULT_AXES,
         {POOLED: {"size": Range(*DEFAULT_SIZE_AREA_PX2), "speed": Range(*DEFAULT_DURATION_S)}},
-        pad_size_px=(480.0, 320.0),
+        pad_size_px=(480.0, 360.0),
     )
 
 
@@ -526,6 +540,64 @@ def default_stages(calibration: Any = None, map_table: Any = None) -> Stages:
 
 
 _DEFAULT_TABLE_PARAMS = TableParams()
+
+
+def restyled_ink(
+    ink: Ink,
+    *,
+    size_px: float,
+    duration_s: float,
+    pad_size_px: tuple[float, float] = (480.0, 360.0),
+    pointer_type: str = "mouse",
+) -> Ink:
+    """`ink` written again: centred on a pad, `size_px` across, taking `duration_s`.
+
+    For demonstrations and headless runs (the notebooks write the shipped
+    templates at chosen sizes and speeds with it). The larger side of the
+    bounding box becomes `size_px`; times are scaled so the whole ink takes
+    `duration_s` from its first to its last sample, gaps between strokes
+    included.
+
+    Parameters
+    ----------
+    ink : Ink
+    size_px, duration_s : float
+        Positive.
+    pad_size_px : (float, float)
+    pointer_type : str
+
+    Returns
+    -------
+    Ink
+        Unlabelled, without pressure or tilt.
+    """
+    from .ink import Stroke
+
+    if not (np.isfinite(size_px) and size_px > 0 and np.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(
+            f"size_px and duration_s must be positive, got {size_px!r} and {duration_s!r}"
+        )
+    x0, y0, x1, y1 = ink.bbox_px
+    extent = max(x1 - x0, y1 - y0)
+    if extent <= 0:
+        raise ValueError("cannot restyle an ink whose points all lie at one position")
+    t = ink.t_ms
+    span_ms = float(t.max() - t.min())
+    if span_ms <= 0:
+        raise ValueError("cannot restyle an ink whose samples all have one time")
+    centre = np.array([(x0 + x1) / 2, (y0 + y1) / 2])
+    pad_centre = np.array(pad_size_px, dtype=np.float64) / 2
+    k_xy = size_px / extent
+    k_t = duration_s * 1e3 / span_ms
+    strokes = tuple(
+        Stroke(
+            xy_px=pad_centre + (s.xy_px - centre) * k_xy,
+            t_ms=(s.t_ms - t.min()) * k_t,
+            pointer_type=pointer_type,
+        )
+        for s in ink.strokes
+    )
+    return Ink(strokes, pad_size_px=pad_size_px)
 
 
 def _check_ink(ink: object) -> None:

@@ -8,8 +8,8 @@ import pytest
 pytest.importorskip("ipycanvas")
 pytest.importorskip("anywidget")
 
-from gesturelab.display.pad import PenPad, stroke_from_samples  # noqa: E402
-from gesturelab.ink import Ink  # noqa: E402
+from gesturelab.display.pad import PenPad, stroke_from_samples
+from gesturelab.ink import Ink
 
 
 def _row(x, y, t, p=0.5, tx=0.0, ty=0.0):

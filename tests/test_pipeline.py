@@ -189,3 +189,15 @@ def test_bad_input_is_named(pipe, library, recognizer):
         Stages({"size": (0, 1)}, default_map_params)
     with pytest.raises(TypeError, match="map_params must be callable"):
         Stages(calibration(), "size")
+
+
+def test_a_calibrated_letter_uses_and_tunes_its_own_range(library, recognizer):
+    cal = calibration().with_range("size", (100.0, 400.0, 7200.0), letter="w")
+    pipe = Pipeline(library, recognizer=recognizer, stages=default_stages(cal))
+    res = pipe(zigzag(scale=120.0))  # 7200 px^2: the top of w's own range
+    assert res.params["size"] == pytest.approx(1.0)
+    assert pipe.stages.tuned_letter("w") == "w" and pipe.stages.tuned_letter("n") is None
+    assert pipe.stages.range("size", letter="w") == (100.0, 7200.0)
+    pipe.tune_range("size", (100.0, 57600.0), letter="w")
+    assert pipe.rerun(res).params["size"] < 1.0
+    assert pipe.stages.ranges["size"] == (1000.0, 32000.0)  # the pool is untouched

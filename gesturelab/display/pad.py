@@ -55,7 +55,7 @@ class PointerCapture(anywidget.AnyWidget):
     _css = (_HERE / "pad.css").read_text(encoding="utf-8")
 
     width_px = traitlets.Int(480).tag(sync=True)
-    height_px = traitlets.Int(320).tag(sync=True)
+    height_px = traitlets.Int(360).tag(sync=True)
     #: Milliseconds after a pen-up with no new pen-down before the letter is
     #: finished; 0 finishes it at the pen-up (one-stroke letters, least delay).
     letter_gap_ms = traitlets.Float(0.0).tag(sync=True)
@@ -131,7 +131,7 @@ class PenPad(widgets.GridBox):
     """
 
     def __init__(
-        self, *, width_px: int = 480, height_px: int = 320, letter_gap_ms: float = 0.0
+        self, *, width_px: int = 480, height_px: int = 360, letter_gap_ms: float = 0.0
     ) -> None:
         if not (isinstance(width_px, int) and isinstance(height_px, int)):
             raise TypeError(f"pad size must be integers, got {width_px!r} x {height_px!r}")

@@ -74,6 +74,7 @@ class FeaturesPanel(widgets.VBox):
     ) -> None:
         self._range_callbacks: list[RangeCallback] = []
         self._suspend = False
+        self.range_title = widgets.HTML("<b>calibration range</b> <small>(pooled)</small>")
         self.axes_features = dict(axes)
         self.display_features = tuple(f for f in display_features if f not in axes.values())
         self.letter = widgets.HTML(value=self._letter_html(None))
@@ -84,7 +85,7 @@ class FeaturesPanel(widgets.VBox):
             widgets.HTML("<b>axis (feature)</b>"),
             widgets.HTML("<b>raw</b>"),
             widgets.HTML("<b>normalised</b>"),
-            widgets.HTML("<b>calibration range</b>"),
+            self.range_title,
         ]
         limits = dict(slider_limits or {})
         for axis, feature in self.axes_features.items():

@@ -144,7 +144,7 @@ class Workbench(widgets.VBox):
         pipeline: Pipeline,
         *,
         mode: Mode = "letter",
-        pad_size_px: tuple[int, int] = (480, 320),
+        pad_size_px: tuple[int, int] = (480, 360),
         letter_gap_ms: float = 0.0,
         avatar: Any = None,
         plots: Any = None,
@@ -330,12 +330,25 @@ class Workbench(widgets.VBox):
         self.mode = "select"
         self.gesture_choice.value = self.pipeline.gesture(gesture).name
 
+    def _tuned_letter(self) -> str | None:
+        """The letter whose ranges the sliders show: the last gesture's, if calibrated."""
+        last = self.last_result
+        if last is None or last.gesture is None:
+            return None
+        letter = self.pipeline.library[last.gesture].letter
+        return self.pipeline.stages.tuned_letter(letter)
+
     def tune_range(self, axis: str, low_high: tuple[float, float]) -> PipelineResult | None:
-        """Change a calibration axis's range and redo the last letter with it."""
-        self.pipeline.tune_range(axis, low_high)
-        self.panel.set_ranges({axis: low_high})
+        """Change a calibration range and redo the last letter with it.
+
+        The range edited is the last gesture's letter's own when the
+        calibration has one (that is the range the letter is normalised
+        with), the pooled one otherwise.
+        """
+        self.pipeline.tune_range(axis, low_high, letter=self._tuned_letter())
         last = self.last_result
         if last is None or last.ink is None:
+            self.panel.set_ranges({axis: low_high})
             return None
         result = self.pipeline.rerun(last)
         self.show(result)
@@ -345,6 +358,10 @@ class Workbench(widgets.VBox):
         """Send a result to the panel, the avatar and the plots."""
         self.results.append(result)
         self.panel.show(result)
+        letter = self._tuned_letter()
+        self.panel.set_ranges(self.pipeline.stages.ranges_for(letter))
+        whose = f"letter {letter}" if letter else "pooled"
+        self.panel.range_title.value = f"<b>calibration range</b> <small>({whose})</small>"
         if result.motion is not None:
             gesture = self.pipeline.library[result.gesture]
             self._n_shows += 1
