@@ -63,7 +63,7 @@ class CalibrationSession:
         *,
         conditions: Sequence[str] = CONDITIONS,
         repeats: int = 1,
-        pad_size_px: tuple[float, float] = (480.0, 320.0),
+        pad_size_px: tuple[float, float] = (480.0, 360.0),
     ) -> None:
         letters = [str(x) for x in letters]
         if not letters or not all(len(x) == 1 and x.isalpha() for x in letters):
@@ -178,7 +178,7 @@ class CalibrationWizard(widgets.VBox):
         *,
         user: str = "me",
         profiles_root: str | os.PathLike | None = None,
-        pad_size_px: tuple[int, int] = (480, 320),
+        pad_size_px: tuple[int, int] = (480, 360),
         conditions: Sequence[str] = CONDITIONS,
         repeats: int = 1,
     ) -> None:
