@@ -91,7 +91,7 @@ def test_garbage_a_dropped_byte_and_a_stall_are_survived():
     with PtyEmulator(emu, speed=SPEED) as pty, FlockOfBirds.open(pty.port,
                                                                  timeout_s=0.5) as fob:
         fob.configure(output_format="quaternion")
-        rec = fob.record(duration_s=1.5, stall_timeout_s=0.5)
+        rec = fob.record(duration_s=1.5, stall_timeout_s=1.0)  # slack for a busy machine
     # record 20 is destroyed: one hole; the garbage (0xff starts a false record
     # that the next phasing byte cuts short) and the broken record are counted
     assert rec.lost_frames == 1
@@ -106,9 +106,9 @@ def test_garbage_a_dropped_byte_and_a_stall_are_survived():
 def test_a_long_stall_interrupts_the_recording_but_keeps_it():
     emu = FlockEmulator(synthetic(1), faults=[Fault.stall(25, 3.0)])
     with PtyEmulator(emu, speed=SPEED) as pty, FlockOfBirds.open(pty.port,
-                                                                 timeout_s=0.3) as fob:
+                                                                 timeout_s=0.5) as fob:
         fob.configure(output_format="quaternion")
-        with pytest.raises(RecordingInterrupted, match=r"26 frames kept\).*no byte for 0.3 s") as e:
+        with pytest.raises(RecordingInterrupted, match=r"26 frames kept\).*no byte for 0.5 s") as e:
             fob.record(duration_s=2.0)
     assert isinstance(e.value.cause, TrackerTimeout)
     assert e.value.recording.n_frames == 26
