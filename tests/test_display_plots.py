@@ -187,3 +187,41 @@ def test_slerp_vs_lerp_figure():
     slerp_steps = step.lines[0].get_ydata()
     np.testing.assert_allclose(slerp_steps, 15.0, atol=1e-9)
     assert np.ptp(step.lines[1].get_ydata()) > 1.0
+
+
+def test_capture_figure_shows_raw_smoothed_trimmed_and_speed(wave):
+    from gesturelab.capture import Activity, angular_speed_rad_s, smooth_rotations
+
+    clean = wave[wave.vertices[0]]
+    rng = np.random.default_rng(4)
+    jitter = quat.quat_from_rotvec(rng.normal(scale=0.01, size=(*clean.rotations.shape[:-1], 3)))
+    noisy = clean.with_rotations(quat.multiply(clean.rotations, jitter))
+    smooth = noisy.with_rotations(smooth_rotations(noisy.rotations, frame_time_s=0.02, cutoff_hz=6))
+    trimmed = Motion(clean.joint_names, smooth.rotations[20:60], 0.02)
+    act = Activity(22, 58, 0.02, 1.0, 5.0)
+    joints = ["right_upper_arm", "right_forearm"]
+    fig = plots.capture_figure(noisy, smooth, joints, trimmed=trimmed, start_s=0.4, activity=act)
+    *angle_axes, speed_ax = fig.axes
+    assert len(angle_axes) == 2
+    labels = [ln.get_label() for ln in angle_axes[0].lines if not ln.get_label().startswith("_")]
+    assert labels == ["raw", "smoothed", "trimmed"]
+    cut = next(ln for ln in angle_axes[0].lines if ln.get_label() == "trimmed")
+    np.testing.assert_allclose(cut.get_xdata(), 0.4 + trimmed.times_s)
+    raw_speed = next(ln for ln in speed_ax.lines if ln.get_label() == "raw").get_ydata()
+    expected = np.sqrt(np.sum(angular_speed_rad_s(noisy.rotations, frame_time_s=0.02) ** 2, axis=1))
+    np.testing.assert_allclose(raw_speed, expected)
+    # Onset and offset marked on every panel, the threshold on the speed.
+    for ax in fig.axes:
+        xs = {ln.get_xdata()[0] for ln in ax.lines if len(ln.get_xdata()) == 2}
+        assert {act.onset_s, act.offset_s} <= xs
+    assert any(list(ln.get_ydata()) == [1.0, 1.0] for ln in speed_ax.lines)
+
+
+def test_takes_figure(wave):
+    takes = [wave[v] for v in wave.vertices[:3]]
+    fig = plots.takes_figure(takes, takes[::-1], "right_forearm")
+    before, after = fig.axes
+    assert len(before.lines) == len(after.lines) == 3
+    np.testing.assert_allclose(before.lines[0].get_xdata(), takes[0].times_s)
+    with pytest.raises(ValueError, match="expected as many takes after as before, got 1 and 3"):
+        plots.takes_figure(takes, takes[:1], "right_forearm")

@@ -23,6 +23,7 @@ from ..synthesis import frame_count, vertex_weights
 from .avatar import GHOST_COLORS, RESULT_COLOR
 
 __all__ = [
+    "capture_figure",
     "end_effector_figure",
     "end_effector_path_m",
     "joint_angle_figure",
@@ -32,6 +33,7 @@ __all__ = [
     "slerp_lerp_paths",
     "slerp_vs_lerp_figure",
     "square_weight_areas",
+    "takes_figure",
     "time_warp_figure",
 ]
 
@@ -509,3 +511,109 @@ def cube_edges(verts: Sequence[Vertex]) -> list[tuple[Vertex, Vertex]]:
             if sum(x != y for x, y in zip(a, b, strict=True)) == 1:
                 out.append((a, b))
     return out
+
+
+def capture_figure(
+    raw: Motion,
+    smoothed: Motion,
+    joints: Sequence[str],
+    *,
+    trimmed: Motion | None = None,
+    start_s: float = 0.0,
+    activity=None,
+    fig=None,
+):
+    """A captured take, raw against smoothed against trimmed, and its speed.
+
+    One row per joint (angle from rest against time), then the whole-body
+    angular speed that onset detection reads (root sum of squares over
+    joints, as `gesturelab.capture.detect_activity` computes it), with the
+    threshold and the onset and offset if `activity` is given.
+
+    Parameters
+    ----------
+    raw, smoothed : Motion
+        The same take on the same timeline, before and after smoothing.
+    joints : sequence of str
+    trimmed : Motion, optional
+        The take cut to its movement, drawn from `start_s` on.
+    start_s : float
+        Where `trimmed` starts on the take's timeline (`Take.start_s`).
+    activity : gesturelab.capture.Activity, optional
+    fig : matplotlib Figure, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    from ..capture import angular_speed_rad_s
+
+    if not joints:
+        raise ValueError("expected at least one joint to plot, got none")
+    fig, axes = _figure(fig, len(joints) + 1, 1, figsize=(8.5, 1.9 * len(joints) + 2.2),
+                        sharex="col")
+    axes = axes[:, 0]
+    styles = [("raw", raw, "#9a9a9a", 0.9, 0.0), ("smoothed", smoothed, GHOST_COLORS[0], 1.5, 0.0)]
+    if trimmed is not None:
+        styles.append(("trimmed", trimmed, RESULT_COLOR, 2.6, float(start_s)))
+    for label, motion, color, lw, t0 in styles:
+        ang = joint_angles_deg(motion, joints)
+        for r in range(len(joints)):
+            axes[r].plot(t0 + motion.times_s, ang[:, r], color=color, lw=lw, label=label)
+    for r, joint in enumerate(joints):
+        axes[r].set_ylabel("deg from rest", fontsize=8)
+        axes[r].set_title(joint, fontsize=9)
+        axes[r].grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="upper right")
+    speed_ax = axes[-1]
+    for label, motion, color, lw, _ in styles[:2]:
+        speed = angular_speed_rad_s(motion.rotations, frame_time_s=motion.frame_time_s)
+        total = np.sqrt(np.sum(speed**2, axis=1))
+        speed_ax.plot(motion.times_s[: len(total)], total, color=color, lw=lw, label=label)
+    if activity is not None:
+        speed_ax.axhline(activity.threshold_rad_s, color="k", ls="--", lw=1, label="threshold")
+        for ax in axes:
+            ax.axvline(activity.onset_s, color="#2ca02c", lw=1)
+            ax.axvline(activity.offset_s, color="#d62728", lw=1)
+    speed_ax.set_ylabel("body speed (rad/s)", fontsize=8)
+    speed_ax.set_xlabel("time on the take's timeline (s)")
+    speed_ax.grid(alpha=0.3)
+    speed_ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    return fig
+
+
+def takes_figure(
+    before: Sequence[Motion], after: Sequence[Motion], joint: str, *, labels=None, fig=None
+):
+    """Several takes of one joint, before and after alignment, side by side.
+
+    Parameters
+    ----------
+    before, after : sequence of Motion
+        The same takes, as recorded and as `gesturelab.capture.align_takes`
+        returns them.
+    joint : str
+    labels : sequence of str, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    if len(before) != len(after):
+        raise ValueError(f"expected as many takes after as before, got {len(after)} and "
+                         f"{len(before)}")
+    labels = list(labels) if labels is not None else [f"take {k}" for k in range(len(before))]
+    fig, axes = _figure(fig, 1, 2, figsize=(9.5, 3.4), sharey="row")
+    for col, (title, takes) in enumerate((("as recorded", before), ("aligned", after))):
+        ax = axes[0, col]
+        for k, m in enumerate(takes):
+            ax.plot(m.times_s, joint_angles_deg(m, [joint])[:, 0], color=_ghost_color(k),
+                    lw=1.6, label=labels[k])
+        ax.set_title(f"{joint}: {title}", fontsize=9)
+        ax.set_xlabel("time (s)")
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("deg from rest")
+    axes[0, 1].legend(fontsize=7)
+    fig.tight_layout()
+    return fig
