@@ -15,12 +15,13 @@ Prints:
 
 Usage::
 
-    .venv/bin/python benchmarks/bench_recognition.py [--reps 20] [--data PATH]
+    .venv/bin/python benchmarks/bench_recognition.py [--reps 20] [--data PATH] [--timing-only]
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 from collections import defaultdict
@@ -159,14 +160,14 @@ def default_letters_on_dollar1(gestures):
     return inside, outside
 
 
-def time_per_call(fn, items, repeat):
+def time_per_call(fn, items, repeat, clock=time.perf_counter):
     """Median over `repeat` passes of the mean seconds per call."""
     passes = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         for x in items:
             fn(x)
-        passes.append((time.perf_counter() - t0) / len(items))
+        passes.append((clock() - t0) / len(items))
     return statistics.median(passes)
 
 
@@ -175,6 +176,7 @@ def main(argv=None) -> None:
     parser.add_argument("--data", type=Path, default=DEFAULT_DATA)
     parser.add_argument("--reps", type=int, default=20, help="repetitions per cell")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--timing-only", action="store_true", help="only section 4")
     args = parser.parse_args(argv)
     rng = np.random.default_rng(args.seed)
 
@@ -185,8 +187,15 @@ def main(argv=None) -> None:
     for g in gestures:
         by_cell[g.subject, g.speed][g.shape].append(g.ink)
 
-    print(f"\n1. user-dependent accuracy ({args.reps} repetitions per writer and speed)")
-    hits = user_dependent(by_cell, rng, args.reps)
+    if not args.timing_only:
+        accuracy_and_scores(gestures, by_cell, rng, args.reps)
+    timing(by_cell)
+
+
+def accuracy_and_scores(gestures, by_cell, rng, reps) -> None:
+    """Sections 1 to 3."""
+    print(f"\n1. user-dependent accuracy ({reps} repetitions per writer and speed)")
+    hits = user_dependent(by_cell, rng, reps)
     print(f"{'templates/class':>16} " + " ".join(f"{s:>8}" for s in DOLLAR1_SPEEDS) + "      all")
     for n_tmpl in (1, 3, 5):
         cells = [np.mean(hits[s, n_tmpl]) for s in DOLLAR1_SPEEDS]
@@ -196,13 +205,13 @@ def main(argv=None) -> None:
 
     print("\n2. user-independent accuracy (templates from the 5 other writers, any speed)")
     for n_tmpl in (1, 5, 10):
-        ui = user_independent(gestures, rng, max(1, args.reps // 4), n_tmpl)
+        ui = user_independent(gestures, rng, max(1, reps // 4), n_tmpl)
         print(f"   {n_tmpl:>2} templates per class: {100 * np.mean(ui):.2f}% of {len(ui)}")
 
     print("\n3a. scores, user-dependent: half the shapes known (5 templates each)")
-    print_scores(*rejection(by_cell, rng, max(1, args.reps // 2)))
+    print_scores(*rejection(by_cell, rng, max(1, reps // 2)))
     print("\n3b. scores, user-independent: half the shapes known (5 templates each)")
-    print_scores(*rejection_user_independent(gestures, rng, max(1, args.reps // 4)))
+    print_scores(*rejection_user_independent(gestures, rng, max(1, reps // 4)))
     print("\n3c. the authored default letters against real pen shapes (every third file)")
     inside, outside = default_letters_on_dollar1(gestures)
     for shape, got in sorted(inside.items()):
@@ -218,27 +227,39 @@ def main(argv=None) -> None:
     for shape, sc in sorted(outside.items()):
         print(f"   {shape:>17}: kept {100 * np.mean(np.array(sc) >= DEFAULT_THRESHOLD):5.1f}%")
 
+
+
+def timing(by_cell) -> None:
+    """Section 4."""
     print("\n4. time per recognition, 16 classes x 5 templates (writer 2, medium speed)")
     cell = by_cell[min(by_cell)]
     templates = [inks[i] for inks in cell.values() for i in range(5)]
     queries = [inks[i] for inks in cell.values() for i in range(5, 10)]
     rec = Recognizer(templates)
     clouds = [rec.cloud(q) for q in queries]
-    per_call = time_per_call(rec.recognize, queries, repeat=7)
-    exhaustive = time_per_call(rec.distances, queries, repeat=3)
     tmpl_clouds = [rec.cloud(t) for t in templates]
 
     def naive(c):
         return min(naive_cloud_distance(c, t) for t in tmpl_clouds)
 
-    naive_s = time_per_call(naive, clouds[:3], repeat=1)
-    cloud_s = time_per_call(rec.cloud, queries, repeat=7)
-    print(f"   Recognizer.recognize          {1e3 * per_call:8.3f} ms  (target < 1 ms)")
-    print(f"     of which resample+normalise {1e3 * cloud_s:8.3f} ms")
-    print(f"   vectorised, every lane        {1e3 * exhaustive:8.3f} ms  "
-          f"ratio {exhaustive / per_call:6.1f}x")
-    print(f"   plain-Python loops (naive)    {1e3 * naive_s:8.1f} ms  "
-          f"ratio {naive_s / per_call:6.0f}x")
+    # Wall-clock time suffers when other processes share the two cores; the
+    # thread's CPU time much less so. Both are printed, with the load.
+    print(f"   load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print(f"   {'':32} {'wall':>10} {'CPU':>10} {'ratio (CPU)':>12}")
+    rows = {}
+    for name, fn, items, repeat in (
+        ("Recognizer.recognize", rec.recognize, queries, 7),
+        ("  of which resample+normalise", rec.cloud, queries, 7),
+        ("vectorised, every lane", rec.distances, queries, 3),
+        ("plain-Python loops (naive)", naive, clouds[:3], 1),
+    ):
+        wall = time_per_call(fn, items, repeat)
+        cpu = time_per_call(fn, items, repeat, clock=time.thread_time)
+        rows[name] = cpu
+        base = rows["Recognizer.recognize"]
+        ratio = "" if name.startswith(("Rec", " ")) else f"{cpu / base:10.1f}x"
+        print(f"   {name:32} {1e3 * wall:7.3f} ms {1e3 * cpu:7.3f} ms {ratio:>12}")
+    print("   (target: < 1 ms per recognition)")
     same = all(
         rec.recognize(q).best_label == rec.template_labels[int(np.argmin(rec.distances(q)))]
         for q in queries[:20]

@@ -599,6 +599,8 @@ class Recognizer:
         Results scoring below it get no label. In [0, 1].
     n_points : int
         Points per resampled cloud.
+    epsilon : float
+        $P's start-point parameter in [0, 1] (0.5: ``floor(sqrt(n))`` apart).
     allowed_labels : iterable of str, optional
         If given, a template with any other label is refused (for instance
         the letters the gesture library binds).
@@ -635,6 +637,8 @@ class Recognizer:
             raise ValueError(f"threshold must lie in [0, 1], got {threshold!r}")
         if not isinstance(n_points, (int, np.integer)) or n_points < 2:
             raise ValueError(f"n_points must be an integer >= 2, got {n_points!r}")
+        if not 0.0 <= float(epsilon) <= 1.0:
+            raise ValueError(f"epsilon must lie in [0, 1], got {epsilon!r}")
         allowed = None if allowed_labels is None else frozenset(allowed_labels)
         clouds = np.empty((len(inks), int(n_points), 2))
         labels = []
@@ -691,7 +695,9 @@ class Recognizer:
 
     def with_threshold(self, threshold: float) -> Recognizer:
         """The same templates with another rejection threshold."""
-        return type(self)(self.templates, threshold=threshold, n_points=self.n_points)
+        return type(self)(
+            self.templates, threshold=threshold, n_points=self.n_points, epsilon=self.epsilon
+        )
 
     def restricted_to(self, labels: Iterable[str]) -> Recognizer:
         """A recognizer over the templates of some labels only.
@@ -701,7 +707,7 @@ class Recognizer:
         ValueError
             If a label has no template here.
         """
-        want = list(labels)
+        want = [labels] if isinstance(labels, str) else list(labels)
         unknown = sorted(set(want) - set(self.labels))
         if unknown:
             raise ValueError(
@@ -712,7 +718,9 @@ class Recognizer:
             for ink, lab in zip(self.templates, self.template_labels, strict=True)
             if lab in set(want)
         ]
-        return type(self)(keep, threshold=self.threshold, n_points=self.n_points)
+        return type(self)(
+            keep, threshold=self.threshold, n_points=self.n_points, epsilon=self.epsilon
+        )
 
     def __len__(self) -> int:
         return len(self.templates)

@@ -405,13 +405,19 @@ def test_bad_templates():
         Recognizer([ink_from_xy([[(1.0, 1.0)]], "o")])
     with pytest.raises(ValueError, match="threshold must lie in"):
         Recognizer([o], threshold=1.5)
+    with pytest.raises(ValueError, match="epsilon must lie in"):
+        Recognizer([o], epsilon=-0.1)
+    with pytest.raises(ValueError, match="n_points must be an integer >= 2"):
+        Recognizer([o], n_points=1)
     with pytest.raises(TypeError, match="template 0 is a str"):
         Recognizer(["o"])
 
 
 def test_restricted_to_known_and_unknown_labels(default_rec):
-    sub = default_rec.restricted_to(["w", "b"])
+    sub = default_rec.restricted_to(["w", "b"]).with_threshold(0.7)
     assert sub.labels == ("b", "w")
+    assert sub.threshold == 0.7 and sub.epsilon == default_rec.epsilon
+    assert default_rec.restricted_to("w").labels == ("w",)
     assert set(sub.template_labels) == {"b", "w"}
     with pytest.raises(ValueError, match=r"unknown label\(s\) \['z'\]"):
         default_rec.restricted_to(["w", "z"])
