@@ -648,45 +648,65 @@ def read_inkml(path: str | os.PathLike, *, sample_interval_ms: float | None = No
     if _local(root.tag) != "ink":
         raise FileFormatError(p, f"expected an <ink> root element, got <{_local(root.tag)}>")
     formats: dict[str, _Format] = {}
-    contexts: dict[str, _Format] = {}
+    for el in root.iter():
+        if _local(el.tag) == "traceFormat" and el.get(_XML_ID):
+            formats[el.get(_XML_ID)] = _read_format(el, p)
+
+    def ref_to(table: dict[str, _Format], ref: str, what: str) -> _Format:
+        fmt = table.get(ref.lstrip("#"))
+        if fmt is None:
+            raise FileFormatError(p, f"reference to unknown {what} {ref!r}")
+        return fmt
+
+    def source_format(src: ET.Element) -> _Format:
+        """An inkSource's trace format, with its pointer type and active area."""
+        fmt_el = next((c for c in src if _local(c.tag) == "traceFormat"), None)
+        fmt = _read_format(fmt_el, p) if fmt_el is not None else _DEFAULT_FORMAT
+        pad = None
+        area = next((c for c in src if _local(c.tag) == "activeArea"), None)
+        if area is not None and area.get("width") and area.get("height"):
+            unit = _PX_PER_UNIT.get(area.get("units", "px"), 1.0)
+            pad = (float(area.get("width")) * unit, float(area.get("height")) * unit)
+        desc = src.get("description")
+        ptype = desc if desc in POINTER_TYPES else "unknown"
+        return _Format(fmt.names, fmt.scale, fmt.offset, ptype, pad)
+
+    sources = {
+        el.get(_XML_ID): source_format(el)
+        for el in root.iter()
+        if _local(el.tag) == "inkSource" and el.get(_XML_ID)
+    }
+
+    def context_format(ctx: ET.Element) -> _Format:
+        src_el = next((c for c in ctx if _local(c.tag) == "inkSource"), None)
+        if src_el is not None:
+            base = source_format(src_el)
+        elif ctx.get("inkSourceRef"):
+            base = ref_to(sources, ctx.get("inkSourceRef"), "inkSource")
+        else:
+            base = _DEFAULT_FORMAT
+        fmt_el = next((c for c in ctx if _local(c.tag) == "traceFormat"), None)
+        if fmt_el is not None:
+            fmt = _read_format(fmt_el, p)
+        elif ctx.get("traceFormatRef"):
+            fmt = ref_to(formats, ctx.get("traceFormatRef"), "traceFormat")
+        else:
+            fmt = base
+        return _Format(fmt.names, fmt.scale, fmt.offset, base.pointer_type, base.pad_size_px)
+
+    contexts = {
+        el.get(_XML_ID): context_format(el)
+        for el in root.iter()
+        if _local(el.tag) == "context" and el.get(_XML_ID)
+    }
+    # Traces without a contextRef use the current context: the last
+    # <context> or <traceFormat> given directly under <ink>, else X and Y.
     default = _DEFAULT_FORMAT
-    for el in root.iter():
-        if _local(el.tag) == "traceFormat":
-            fmt = _read_format(el, p)
-            if el.get(_XML_ID):
-                formats[el.get(_XML_ID)] = fmt
-    for el in root.iter():
-        tag = _local(el.tag)
-        if tag == "context":
-            fmt_el = next((c for c in el.iter() if _local(c.tag) == "traceFormat"), None)
-            fmt = _read_format(fmt_el, p) if fmt_el is not None else default
-            ref = el.get("traceFormatRef")
-            if fmt_el is None and ref:
-                fmt = formats.get(ref.lstrip("#"))
-                if fmt is None:
-                    raise FileFormatError(p, f"context refers to unknown traceFormat {ref!r}")
-            src = next((c for c in el.iter() if _local(c.tag) == "inkSource"), None)
-            pad = None
-            if src is not None:
-                desc = src.get("description")
-                area = next((c for c in src.iter() if _local(c.tag) == "activeArea"), None)
-                if area is not None and area.get("width") and area.get("height"):
-                    unit = _PX_PER_UNIT.get(area.get("units", "px"), 1.0)
-                    pad = (float(area.get("width")) * unit, float(area.get("height")) * unit)
-                fmt = _Format(
-                    fmt.names,
-                    fmt.scale,
-                    fmt.offset,
-                    desc if desc in POINTER_TYPES else "unknown",
-                    pad,
-                )
-            if el.get(_XML_ID):
-                contexts[el.get(_XML_ID)] = fmt
-            if el in list(root):
-                default = fmt
-    top_fmt = [el for el in root if _local(el.tag) == "traceFormat"]
-    if top_fmt:
-        default = _read_format(top_fmt[0], p)
+    for el in root:
+        if _local(el.tag) == "context":
+            default = context_format(el)
+        elif _local(el.tag) == "traceFormat":
+            default = _read_format(el, p)
 
     groups: list[tuple[ET.Element, list[ET.Element]]] = []
     loose = [el for el in root if _local(el.tag) == "trace"]

@@ -235,6 +235,51 @@ def test_inkml_hand_written_file_with_difference_encoding(tmp_path: Path) -> Non
     assert ink.strokes[0].pointer_type == "unknown"
 
 
+REFERENCED = """<ink xmlns="http://www.w3.org/2003/InkML">
+  <definitions>
+    <inkSource xml:id="tablet" description="pen">
+      <traceFormat>
+        <channel name="X"/><channel name="Y"/><channel name="T"/><channel name="F" max="4"/>
+      </traceFormat>
+      <activeArea width="2" height="1" units="in"/>
+    </inkSource>
+    <traceFormat xml:id="xyt">
+      <channel name="X"/><channel name="Y"/><channel name="T"/>
+    </traceFormat>
+    <context xml:id="c1" inkSourceRef="#tablet"/>
+    <context xml:id="c2" inkSourceRef="#tablet" traceFormatRef="#xyt"/>
+  </definitions>
+  <traceGroup>
+    <annotation type="truth">q</annotation>
+    <trace contextRef="#c1">0 0 0 1, 1 1 10 2</trace>
+    <trace contextRef="#c2">5 5 20</trace>
+  </traceGroup>
+  <context inkSourceRef="#tablet" traceFormatRef="#xyt"/>
+  <traceGroup><trace>7 7 30, 8 8 40</trace></traceGroup>
+</ink>
+"""
+
+
+def test_inkml_references_between_sources_formats_and_contexts(tmp_path: Path) -> None:
+    p = tmp_path / "ref.inkml"
+    p.write_text(REFERENCED)
+    first, second = read_inkml(p)
+    assert first.label == "q" and second.label is None
+    np.testing.assert_allclose(first.strokes[0].pressure, [0.25, 0.5])
+    assert first.strokes[1].pressure is None  # c2 takes its own format
+    assert first.strokes[0].pointer_type == "pen"
+    assert first.pad_size_px == (192.0, 96.0)
+    # The context given under <ink> is the current one for traces without a ref.
+    assert second.n_points == 2 and second.strokes[0].pointer_type == "pen"
+    bad = REFERENCED.replace(
+        'inkSourceRef="#tablet"/>\n    <context xml:id="c2"',
+        'inkSourceRef="#nope"/>\n    <context xml:id="c2"',
+    )
+    p.write_text(bad)
+    with pytest.raises(FileFormatError, match="reference to unknown inkSource '#nope'"):
+        read_inkml(p)
+
+
 def test_inkml_without_time_channel(tmp_path: Path) -> None:
     p = tmp_path / "xy.inkml"
     p.write_text(
