@@ -293,6 +293,10 @@ class Calibration:
         object.__setattr__(self, "notes", notes)
         object.__setattr__(self, "_knots", MappingProxyType(knots))
 
+    def __hash__(self) -> int:
+        items = tuple(sorted((k, tuple(sorted(v.items()))) for k, v in self.ranges.items()))
+        return hash((self.axes, items, self.user, self.pad_size_px, self.notes))
+
     # ------------------------------------------------------------ fitting
     @classmethod
     def fit(

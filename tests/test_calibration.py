@@ -334,6 +334,8 @@ def test_save_and_load_round_trip(tmp_path: Path) -> None:
     back = load_calibration(path)
     assert back.to_dict() == cal.to_dict()
     assert back.notes == cal.notes and back.user == "ada"
+    assert back == cal and hash(back) == hash(cal)
+    assert back != cal.with_range("size", (10.0, 20.0, 41.0), letter="x")
     raw = {"area_px2": 77.0, "duration_s": 0.8}
     for letter in ("a", "p", "x", None):
         assert back.normalise(raw, letter=letter) == cal.normalise(raw, letter=letter)
