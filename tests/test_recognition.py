@@ -213,6 +213,22 @@ def test_vectorised_matcher_equals_the_loops():
         np.testing.assert_allclose(cloud_distances(query, templates), want, atol=1e-7)
 
 
+@settings(max_examples=20, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(2, 24),
+    epsilon=st.sampled_from([0.0, 0.5, 1.0]),
+)
+def test_cloud_distance_is_symmetric_and_zero_on_itself(seed, n, epsilon):
+    rng = np.random.default_rng(seed)
+    a, b = normalize_cloud(rng.normal(size=(2, n, 2)))
+    ab = cloud_distances(a, b[None], epsilon=epsilon)[0]
+    ba = cloud_distances(b, a[None], epsilon=epsilon)[0]
+    assert ab == pytest.approx(ba, abs=1e-9)
+    assert ab == pytest.approx(naive_cloud_distance(a, b, epsilon=epsilon), abs=1e-6)
+    assert cloud_distances(a, a[None], epsilon=epsilon)[0] == pytest.approx(0.0, abs=1e-6)
+
+
 def test_cloud_distances_batch_equals_loop():
     rng = np.random.default_rng(11)
     templates = normalize_cloud(rng.normal(size=(5, 16, 2)))
