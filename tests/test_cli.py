@@ -90,7 +90,7 @@ def test_an_unplugged_cable_keeps_the_partial_recording(tmp_path, capsys):
     assert "recording stopped after" in err and "failed mid-recording" in err
     assert "partial recording" in err
     rec = read_recording(raw)
-    assert 60 <= rec.n_frames <= 75  # about 1.5 s at 50 Hz, less what was in flight
+    assert rec.n_frames == 75  # 1.5 s at 50 Hz: unplugged after record 74 arrived
     assert not (tmp_path / "lib").exists()
 
 

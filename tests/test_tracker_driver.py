@@ -146,10 +146,9 @@ def test_an_unplugged_port_interrupts_the_recording_but_keeps_it():
         with pytest.raises(RecordingInterrupted, match="failed mid-recording") as e:
             fob.record(duration_s=3.0)
         assert isinstance(e.value.cause, TrackerDisconnected)
-        # bytes in flight when the line dies are lost, as with a pulled cable
-        n = e.value.recording.n_frames
-        assert 35 <= n <= 41
-        assert e.value.recording.frame_index.tolist() == list(range(n))
+        # the cable comes out after record 40 reached the host: all 41 are kept
+        assert e.value.recording.n_frames == 41
+        assert e.value.recording.frame_index.tolist() == list(range(41))
         with pytest.raises(TrackerDisconnected):
             fob.status()
 

@@ -329,16 +329,20 @@ class FlockEmulator:
     def _records(self, t_script_s: float, addrs: Sequence[int]) -> list[bytes | Action]:
         q, p = self.source.sample(t_script_s)
         order = list(self.birds)
+        awake = [a for a in addrs if not self.birds[a].asleep]
+        encoded: dict[int, bytes] = {}
+        # One encoding call per output format, not per bird.
+        for fmt in {self.birds[a].output_format for a in awake}:
+            group = [a for a in awake if self.birds[a].output_format is fmt]
+            idx = [order.index(a) for a in group]
+            data = encode_record(fmt, quaternion_xyzw=q[idx], position_m=p[idx],
+                                 full_scale_inch=self.full_scale_inch,
+                                 address=group if self.group_mode else None)
+            n = len(data) // len(group)
+            encoded.update({a: data[k * n:(k + 1) * n] for k, a in enumerate(group)})
         out: list[bytes | Action] = []
-        for a in addrs:
-            bird = self.birds[a]
-            if bird.asleep:
-                continue
-            i = order.index(a)
-            rec = encode_record(bird.output_format, quaternion_xyzw=q[i], position_m=p[i],
-                                full_scale_inch=self.full_scale_inch,
-                                address=a if self.group_mode else None)
-            out.extend(self._apply_faults(rec))
+        for a in awake:
+            out.extend(self._apply_faults(encoded[a]))
         return out
 
     def _apply_faults(self, rec: bytes) -> list[bytes | Action]:
@@ -359,13 +363,21 @@ class FlockEmulator:
         self._pending_faults = [f for f in self._pending_faults if f.record > k]
         return out
 
-    def poll(self, now_s: float) -> list[bytes | Action]:
-        """Stream output due by virtual time `now_s` (seconds)."""
+    def poll(self, now_s: float, *, max_cycles: int | None = None) -> list[bytes | Action]:
+        """Stream output due by virtual time `now_s` (seconds).
+
+        `max_cycles` caps the measurement cycles produced in one call, so a
+        server that fell behind catches up in pieces instead of going quiet
+        while it computes a long burst.
+        """
         if not self._stream or self.silent:
             return []
         out: list[bytes | Action] = []
         period = 1.0 / self.measurement_rate_hz
-        while self._stream_start_s + self._stream_cycles * period <= now_s and not self.silent:
+        budget = -1 if max_cycles is None else int(max_cycles)
+        while (self._stream_start_s + self._stream_cycles * period <= now_s
+               and not self.silent and budget != 0):
+            budget -= 1
             t = self._stream_start_s + self._stream_cycles * period
             self._stream_cycles += 1
             addrs = list(self.birds) if self.group_mode else [self._stream_bird]
@@ -569,7 +581,31 @@ class PtyEmulator:
                 self._unplug()
                 return
 
+    def _in_flight(self) -> int:
+        """Bytes written but not yet read by the far end (the slave's input queue)."""
+        import fcntl
+        import struct
+        import termios
+
+        raw = fcntl.ioctl(self._slave, termios.FIONREAD, b"\0\0\0\0")
+        return int(struct.unpack("i", raw)[0])
+
     def _unplug(self) -> None:
+        # The cable comes out after the last record was delivered, so a test knows
+        # exactly what the host had; bytes still in a real adapter would be lost.
+        # The kernel moves written bytes to the reader's queue a moment later, so
+        # wait until the queue has stayed empty for a while, not just once.
+        deadline = time.monotonic() + 2.0
+        quiet_since = None
+        while time.monotonic() < deadline:
+            now = time.monotonic()
+            if self._in_flight() > 0:
+                quiet_since = None
+            elif quiet_since is None:
+                quiet_since = now
+            elif now - quiet_since > 0.05:
+                break
+            time.sleep(0.002)
         self.unplugged = True
         with contextlib.suppress(OSError):
             os.close(self._master)
@@ -598,7 +634,7 @@ class PtyEmulator:
                     return
                 if time.monotonic() < self._stall_until:
                     continue
-                self._handle(self.emulator.poll(self.now_s()))
+                self._handle(self.emulator.poll(self.now_s(), max_cycles=8))
                 if not self.unplugged:
                     self._flush()
         except OSError as exc:  # the far end went away

@@ -396,8 +396,9 @@ def encode_record(
         Position in metres; zeros if omitted. Clipped to the full scale.
     full_scale_inch : float
         36 or 72.
-    address : int, optional
-        Appended after each record, as in group mode.
+    address : int or sequence of int, optional
+        Appended after each record, as in group mode (one per record, or one
+        for all).
 
     Returns
     -------
@@ -421,7 +422,8 @@ def encode_record(
     words = np.concatenate(parts, axis=-1).reshape(-1, output_format.n_words)
     rec = np.frombuffer(encode_words(words), dtype=np.uint8).reshape(len(words), -1)
     if address is not None:
-        addr = np.full((len(words), 1), _check_address(address), dtype=np.uint8)
+        addrs = [_check_address(int(a)) for a in np.atleast_1d(address)]
+        addr = np.broadcast_to(np.array(addrs, dtype=np.uint8)[:, None], (len(words), 1))
         rec = np.concatenate([rec, addr], axis=1)
     return rec.tobytes()
 
