@@ -304,9 +304,9 @@ def test_frontend_messages(view, library):
     assert not view.playing and view.play_button.value is False
     reports = []
     view.on_first_frame(reports.append)
-    view._on_frontend_msg(None, {"type": "first_frame", "token": 1, "name": "nod",
-                                 "frame_ms": 12.5}, [])
-    assert reports == [{"token": 1, "name": "nod", "frame_ms": 12.5}]
+    msg = {"token": 1, "name": "nod", "received_ms": 2.0, "ready_ms": 4.0, "frame_ms": 12.5}
+    view._on_frontend_msg(None, {"type": "first_frame", **msg}, [])
+    assert reports == [msg]
     view._on_frontend_msg(None, "garbage", [])
 
 

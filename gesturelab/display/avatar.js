@@ -10,7 +10,9 @@
 // Each first frame drawn after a "run" is reported to the kernel
 // ({type: "first_frame"}), recorded in window.__gesturelabAvatarFrames and
 // dispatched as a "gesturelab-avatar-frame" event on window, so a browser
-// benchmark can time pen-up to the first frame of the new gesture.
+// benchmark can time pen-up to the first frame of the new gesture. Times are
+// performance.now(): received_ms when the command arrived, ready_ms when its
+// actions existed, frame_ms after the first frame was drawn.
 
 const sleep = (ms) => new Promise((resolve) => setTimeout(resolve, ms));
 
@@ -71,7 +73,13 @@ function reportFirstFrame(model, actions, msg) {
   if (!scene) return;
   const once = () => {
     scene.off("afterRender", once);
-    const report = { token: msg.token, name: msg.name, frame_ms: performance.now() };
+    const report = {
+      token: msg.token,
+      name: msg.name,
+      received_ms: msg.received_ms,
+      ready_ms: msg.ready_ms,
+      frame_ms: performance.now(),
+    };
     window.__gesturelabAvatarFrames = window.__gesturelabAvatarFrames || [];
     window.__gesturelabAvatarFrames.push(report);
     window.dispatchEvent(new CustomEvent("gesturelab-avatar-frame", { detail: report }));
@@ -89,6 +97,7 @@ async function run(model, msg) {
     a.obj.stop();
   }
   const live = actions.filter(Boolean);
+  msg.ready_ms = performance.now();
   live.forEach((a, k) => {
     halt(a);
     watchFinish(model, a, k === 0);
@@ -138,6 +147,7 @@ export default {
     model.on("msg:custom", (msg) => {
       const handler = handlers[msg && msg.type];
       if (!handler) return;
+      msg.received_ms = performance.now();
       queue = queue
         .then(() => handler(model, msg))
         .catch((err) => console.error("gesturelab avatar:", err));

@@ -43,6 +43,7 @@ __all__ = [
     "frame_figure",
     "ghost_time_scales",
     "limb_specs",
+    "row_spacing_m",
 ]
 
 #: Colours of the result figure and of the prototype ghosts (vertex order).
@@ -58,6 +59,8 @@ GHOST_COLORS = (
     "#bab0ac",
 )
 GHOST_OPACITY = 0.28
+#: Ghosts standing beside the result hide nothing, so they are less faint.
+GHOST_OPACITY_BESIDE = 0.6
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9_-]")
 
@@ -369,6 +372,21 @@ def head_spheres_m(skeleton: Skeleton) -> list[tuple[int, NDArray[np.float64], f
     return out
 
 
+def row_spacing_m(skeleton: Skeleton, prototypes: PrototypeSet) -> float:
+    """Distance between figures standing in a row: the widest any prototype
+    gets across (x) in any frame, plus a tenth of the figure's height."""
+    widest = 0.0
+    for v in prototypes.vertices:
+        m = prototypes[v]
+        _joint_map(skeleton, m)
+        if m.joint_names != skeleton.joint_names:
+            continue
+        pos = skeleton.positions_m(m.rotations)
+        widest = max(widest, float(np.max(np.ptp(pos[..., 0], axis=-1))))
+    height = figure_height_m(skeleton)
+    return max(widest, 0.3 * height) + 0.1 * height
+
+
 @dataclass(frozen=True)
 class Framing:
     """Camera placement that shows a set of points.
@@ -603,7 +621,11 @@ class AvatarView:
         self.result = _Rig(three, skeleton, self._result_material, name="result")
         self._ghost_materials = [
             three.MeshLambertMaterial(
-                color=c, transparent=True, opacity=GHOST_OPACITY, depthWrite=False
+                color=c,
+                transparent=True,
+                opacity=GHOST_OPACITY if ghosts == "overlay" else GHOST_OPACITY_BESIDE,
+                # Overlaid ghosts must not hide each other or the result.
+                depthWrite=ghosts == "beside",
             )
             for c in GHOST_COLORS
         ]
@@ -828,8 +850,10 @@ class AvatarView:
     def on_first_frame(self, callback: Callable[[dict], None]) -> None:
         """Call ``callback(report)`` when the browser draws a new clip's first frame.
 
-        The report has ``token`` (counts `show_motion` calls), ``name`` and
-        ``frame_ms`` (the browser's ``performance.now()`` at that frame).
+        The report has ``token`` (counts `show_motion` calls), ``name``, and
+        three times from the browser's ``performance.now()`` in milliseconds:
+        ``received_ms`` (the command arrived), ``ready_ms`` (its animation
+        actions existed) and ``frame_ms`` (the first frame was drawn).
         """
         self._first_frame_callbacks.append(callback)
 
@@ -855,11 +879,14 @@ class AvatarView:
             self._ghost_key = key
             if prototypes is not None:
                 verts = prototypes.vertices
+                # Overlaid ghosts are drawn thinner, so the result shows where
+                # they coincide with it.
+                thin = 0.8 if self._ghost_layout == "overlay" else 1.0
                 while len(self._ghosts) < len(verts):
                     k = len(self._ghosts)
                     mat = self._ghost_materials[k % len(self._ghost_materials)]
                     self._ghosts.append(
-                        _Rig(three, self.skeleton, mat, name=f"ghost{k}", radius_scale=0.8)
+                        _Rig(three, self.skeleton, mat, name=f"ghost{k}", radius_scale=thin)
                     )
                 for k, v in enumerate(verts):
                     arr = clip_arrays(self.skeleton, prototypes[v], name=_vertex_label(v))
@@ -879,11 +906,18 @@ class AvatarView:
 
     def _place_ghosts(self) -> None:
         n = len(self._ghost_clips)
+        step = self._width_m
+        if self.prototypes is not None:
+            step = row_spacing_m(self.skeleton, self.prototypes)
         for k, rig in enumerate(self._ghosts):
             if self._ghost_layout == "beside" and k < n:
-                rig.place(((k + 1) * self._width_m, 0.0, 0.0))
+                rig.place(((k + 1) * step, 0.0, 0.0))
             else:
                 rig.place((0.0, 0.0, 0.0))
+        if self._ghost_layout == "beside":
+            # The floor under the whole row.
+            self._floor.position = (n * step / 2, *self._floor.position[1:])
+            self._floor.scale = (max(1.0, (n + 1) * step / (4.0 * self._height_m)),) * 3
 
     def _show_ghosts(self) -> None:
         n = len(self._ghost_clips) if self.ghost_box.value else 0
@@ -1002,7 +1036,8 @@ class AvatarView:
             finally:
                 self._quiet = False
         elif kind == "first_frame":
-            report = {k: content.get(k) for k in ("token", "name", "frame_ms")}
+            keys = ("token", "name", "received_ms", "ready_ms", "frame_ms")
+            report = {k: content.get(k) for k in keys}
             self.first_frames.append(report)
             del self.first_frames[:-50]
             for cb in self._first_frame_callbacks:
