@@ -74,7 +74,9 @@ def test_stream_recording_follows_the_device_timeline(fmt):
     with PtyEmulator(emu, speed=SPEED) as pty, FlockOfBirds.open(pty.port,
                                                                  addresses=(1, 2)) as fob:
         fob.configure(output_format=fmt, rate_hz=50, autoconfig_wait_s=0.0)
-        rec = fob.record(duration_s=2.0)
+        seen = []
+        rec = fob.record(duration_s=2.0, on_records=lambda b: seen.append(len(b)))
+    assert sum(seen) >= 2 * 101  # a live view sees every record as it comes
     assert rec.n_frames == 101 and rec.lost_frames == 0 and rec.dropped_bytes == 0
     assert rec.duration_s == pytest.approx(2.0)
     assert rec.frame_index[0] == 0

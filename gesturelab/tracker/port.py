@@ -391,7 +391,7 @@ class FlockOfBirds:
         duration_s: float,
         rate_hz: float | None = None,
         stall_timeout_s: float | None = None,
-        on_frames: Callable[[int], None] | None = None,
+        on_records: Callable[[RecordBatch], None] | None = None,
     ) -> Recording:
         """Stream for `duration_s` of device time and return the recording.
 
@@ -404,8 +404,9 @@ class FlockOfBirds:
         stall_timeout_s : float, optional
             Longest silence accepted mid-stream (the driver's `timeout_s` if
             omitted).
-        on_frames : callable, optional
-            Called with the number of frames so far after each read.
+        on_records : callable, optional
+            Called with each non-empty `RecordBatch` as it arrives (for a live
+            view); it should return quickly.
 
         Raises
         ------
@@ -448,10 +449,11 @@ class FlockOfBirds:
                 now = time.monotonic()
                 if data:
                     last_byte = now
-                    if assembler.add(parser.feed(data)):
+                    batch = parser.feed(data)
+                    if assembler.add(batch):
                         last_record = now
-                        if on_frames is not None:
-                            on_frames(assembler.n_frames)
+                        if on_records is not None:
+                            on_records(batch)
                 if now - last_byte > stall:
                     raise TrackerTimeout(f"the tracker stopped sending: no byte for {stall} s")
                 if now - last_record > stall:
