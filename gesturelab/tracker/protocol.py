@@ -560,12 +560,6 @@ class RecordParser:
         self._gap = 0  # bytes dropped since the last accepted record
         self._empty_batch: RecordBatch | None = None
 
-    def reset(self) -> None:
-        """Forget a partial record (after a command, say); counters are kept."""
-        self.dropped_bytes += len(self._carry)
-        self._gap += len(self._carry)
-        self._carry = b""
-
     def _empty(self) -> RecordBatch:
         if self._empty_batch is None:
             self._empty_batch = batch_from_record_bytes(
