@@ -259,6 +259,25 @@ def _emulated_source(args, skeleton, gesture_lib, reference, transmitter):
     )
 
 
+def _cue(args: argparse.Namespace, n_birds: int):
+    """A live callback that tells the performer when to move and when the take ends."""
+    cues = [
+        (args.reference_s, "reference taken: move to the start pose" if args.settle_s > 0
+         else f"go: perform {args.gesture!r} now"),
+    ]
+    if args.settle_s > 0:
+        cues.append((args.reference_s + args.settle_s, f"go: perform {args.gesture!r} now"))
+    state = {"records": 0}
+
+    def on_records(batch) -> None:
+        state["records"] += len(batch)
+        t = state["records"] / n_birds / args.rate_hz
+        while cues and t >= cues[0][0]:
+            print(f"[{cues[0][0]:5.2f} s] {cues.pop(0)[1]}", flush=True)
+
+    return on_records
+
+
 def _record(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from . import quat
     from ._files import FileFormatError
@@ -279,6 +298,7 @@ def _record(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             f"--joints names {len(args.joints)} segment(s) {list(args.joints)} for "
             f"{n_birds} bird(s); give one per bird"
         )
+    args.library = args.library.expanduser()
     try:
         lib = args.library
         gesture_lib = lib if (lib / args.gesture / GESTURE_FILE).exists() else None
@@ -342,7 +362,9 @@ def _record(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                 f"hold the {args.reference_pose} pose for {args.reference_s:g} s, then perform "
                 f"{args.gesture!r} within {args.settle_s + args.duration_s:g} s"
             )
-            recording = fob.record(duration_s=total_s, rate_hz=args.rate_hz)
+            recording = fob.record(
+                duration_s=total_s, rate_hz=args.rate_hz, on_records=_cue(args, n_birds)
+            )
         except RecordingInterrupted as exc:
             _err(str(exc))
             if args.raw_out is not None:

@@ -44,6 +44,7 @@ def test_record_from_the_emulator_saves_a_prototype(tmp_path, capsys):
     out = capsys.readouterr().out
     assert code == 0, out
     assert "prototype point (1, 0, 1) written to" in out
+    assert "[ 1.00 s] go: perform 'point' now" in out
     assert "0 lost, 0 bytes dropped" in out
     mine = load_gesture("point", path=lib)[(1, 0, 1)]
     assert mine.frame_time_s == 0.02
@@ -65,7 +66,10 @@ def test_rest_pose_reference_with_a_settling_time(tmp_path, capsys):
     code = main(["record", *FAST, "--joints", "right_upper_arm", "--gesture", "wave",
                  "--vertex", "1,1,1", "--library", str(tmp_path), "--reference-pose", "rest",
                  "--settle-s", "1.0", "--duration-s", "2.0"])
-    assert code == 0, capsys.readouterr()
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "[ 1.00 s] reference taken: move to the start pose" in out
+    assert "[ 2.00 s] go: perform 'wave' now" in out
     mine = load_gesture("wave", path=tmp_path)[(1, 1, 1)]
     assert rms_error_deg(mine, expected_take("wave", (1, 1, 1)), ["right_upper_arm"]) < 1.5
 
