@@ -106,7 +106,7 @@ class FeaturesPanel(widgets.VBox):
                 step=(float(b) - float(a)) / 1000.0,
                 readout_format=".3g",
                 continuous_update=False,
-                layout=widgets.Layout(width="280px"),
+                layout=widgets.Layout(width="350px"),
             )
             slider.observe(self._slider_moved(axis), names="value")
             self.range_sliders[axis] = slider
@@ -134,7 +134,7 @@ class FeaturesPanel(widgets.VBox):
         self.features = widgets.GridBox(
             rows,
             layout=widgets.Layout(
-                grid_template_columns="170px 80px 170px 300px", grid_gap="2px 8px"
+                grid_template_columns="170px 80px 170px 360px", grid_gap="2px 8px"
             ),
         )
         self.params_box = widgets.VBox()

@@ -152,6 +152,10 @@ def test_pen_letter_carries_pressure_and_tilt(workbench_page, shots_dir):
     if "force" in last["params"]:
         assert last["params"]["force"] == pytest.approx(np.mean(p), abs=1e-6)
     page.screenshot(path=str(shots_dir / "workbench-after-pen.png"), full_page=True)
+    for part in ("panel", "plots"):
+        element = page.locator(f".gesturelab-{part}").first
+        element.scroll_into_view_if_needed()
+        element.screenshot(path=str(shots_dir / f"{part}-after-pen.png"))
     a, b = _avatar_shots(page, shots_dir, "avatar-pen", gap_s=0.4)
     assert np.mean(np.any(np.abs(a - b) > 8, axis=-1)) > 0.002
     # The avatar reported the first frame of each new motion on the page clock.

@@ -1,0 +1,202 @@
+"""Pen-up to the avatar's first frame of the new gesture, measured in the browser.
+
+Two parts.
+
+1. Kernel side, no browser: the median time of `Pipeline.__call__` on the
+   shipped templates rewritten at several sizes and speeds, per stage, and
+   against a baseline measured in the same run (the synthesizer alone).
+2. Browser side: JupyterLab and headless chromium (as the browser tests run
+   them) with notebook 01; letters are written on the pad with the mouse
+   and with a CDP pen. For each letter:
+
+   * ``first_frame_ms``: the pointerup event's ``timeStamp`` to the
+     ``performance.now()`` of the first animation frame that draws the new
+     clip (reported by the avatar view's conductor). Both are on the page's
+     clock, so no clock sync is involved. This is the figure with the
+     < 50 ms target.
+   * ``reply_ms``: pointerup to the first animation frame after the pad got
+     the kernel's reply (the pad's own round trip, pipeline included).
+   * the same round trip with the workbench unhooked from the pad (an echo:
+     message to the kernel and back, no pipeline, no avatar), measured in
+     the same run as the baseline; ratios are printed against it.
+
+The browser renders WebGL in software (SwiftShader) here, on the same two
+cores as the kernel and the server, so the figures are an upper bound for a
+machine with a GPU.
+
+    .venv/bin/python benchmarks/bench_latency.py [--letters 12] [--no-browser]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "browser"))
+
+TARGET_MS = 50.0
+
+
+def _median_ms(fn, repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def kernel_side(repeats: int) -> None:
+    from gesturelab.pipeline import Pipeline, restyled_ink
+
+    pipe = Pipeline.from_sample_data()
+    bound = set(pipe.library.letters)
+    inks = []
+    for t in pipe.recognizer.templates:
+        if t.label in bound and len(inks) < 10:
+            for size, dur in ((60, 1.6), (220, 0.5)):
+                inks.append(restyled_ink(t, size_px=size, duration_s=dur))
+    results = [pipe(ink) for ink in inks]
+    stages: dict[str, list[float]] = {}
+    for _ in range(repeats):
+        for ink in inks:
+            for k, v in pipe(ink).timings_s.items():
+                stages.setdefault(k, []).append(1e3 * v)
+    accepted = [r for r in results if r.motion is not None]
+    synth_ms = statistics.median(
+        _median_ms(lambda r=r: pipe.synthesizer(r.gesture)(r.params), repeats) for r in accepted
+    )
+    print(f"kernel side: {len(inks)} inks x {repeats} repeats, {len(accepted)} with a gesture")
+    print("  stage        median_ms   p90_ms")
+    for k in ("recognize", "features", "map", "synthesize", "total"):
+        v = stages.get(k, [])
+        if v:
+            print(f"  {k:<12} {np.median(v):9.2f} {np.percentile(v, 90):8.2f}")
+    total = float(np.median(stages["total"]))
+    print(f"  baseline: synthesizer alone {synth_ms:.2f} ms; pipeline/synthesizer = "
+          f"{total / synth_ms:.2f}")
+
+
+def _letter_path(page, probe, letter: str, *, size: float):
+    xy = np.array(
+        probe.eval_json(
+            f"next(t for t in wb.pipeline.recognizer.templates if t.label == {letter!r})"
+            ".strokes[0].xy_px.tolist()"
+        )
+    )
+    pad_w, pad_h = probe.eval_json("[wb.pad.width_px, wb.pad.height_px]")
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    scale = size * min(pad_w / (hi - lo)[0], pad_h / (hi - lo)[1])
+    pad_xy = (xy - (lo + hi) / 2) * scale + np.array([pad_w / 2, pad_h / 2])
+    box = page.locator(".gesturelab-pad-overlay").bounding_box()
+    return [(box["x"] + x, box["y"] + y) for x, y in pad_xy[::2]]
+
+
+def _wait(pred, timeout_s: float, what: str):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        v = pred()
+        if v:
+            return v
+        time.sleep(0.1)
+    raise RuntimeError(f"timed out waiting for {what}")
+
+
+def browser_side(n_letters: int) -> None:
+    import harness
+    from playwright.sync_api import sync_playwright
+
+    work = Path(tempfile.mkdtemp(prefix="gesturelab-bench-"))
+    nb = ROOT / "notebooks" / "01_workbench.ipynb"
+    with harness.running_lab(work, notebooks=[nb]) as lab, sync_playwright() as pw:
+        ctx = harness.launch_chromium(pw, work / "profile")
+        try:
+            page = ctx.pages[0] if ctx.pages else ctx.new_page()
+            harness.open_notebook(page, lab, nb.name)
+            harness.run_all_cells(page)
+            page.wait_for_selector(".gesturelab-pad-overlay", timeout=60_000)
+            probe = harness.KernelProbe(lab, nb.name)
+            _wait(lambda: probe.eval_json("'wb' in globals() and len(wb.results) >= 2"), 60,
+                  "notebook 01")
+            harness.wait_kernel_idle(page)
+            page.locator(".gesturelab-pad-overlay").scroll_into_view_if_needed()
+            cdp = ctx.new_cdp_session(page)
+            letters = ["w", "b", "n", "s", "p"]
+
+            def write(k: int) -> None:
+                path = _letter_path(page, probe, letters[k % len(letters)], size=0.6)
+                if k % 2:
+                    harness.draw_with_pen(cdp, path, pressures=[0.6] * len(path))
+                else:
+                    harness.draw_with_mouse(page, path)
+
+            def run(count: int, start: int) -> None:
+                for k in range(start, start + count):
+                    before = probe.eval_json("wb.pad.n_letters")
+                    write(k)
+                    _wait(lambda b=before: probe.eval_json("len(wb.pad.latencies_ms)") > b, 30,
+                          "the reply")
+                    time.sleep(0.8)  # let the clip start and the page settle
+
+            run(n_letters, 0)
+            state = probe.eval_json("wb.state()")
+            first = [ms for _name, ms in state["pad"]["first_frame_latencies_ms"]]
+            reply = [ms for _seq, ms in state["pad"]["latencies_ms"]]
+            kernel = [1e3 * s for s in state["pad"]["callback_times_s"]]
+            # Baseline: the same pad with the workbench unhooked (echo only).
+            probe.eval_json("wb.pad.on_ink(wb.handle_ink, remove=True) or 0")
+            n_before = len(reply)
+            run(max(4, n_letters // 2), n_letters)
+            echo = [ms for _seq, ms in probe.eval_json("wb.pad.latencies_ms")][n_before:]
+            probe.eval_json("wb.pad.on_ink(wb.handle_ink) or 0")
+            probe.close()
+        finally:
+            ctx.close()
+
+    def line(name: str, v: list[float]) -> str:
+        if not v:
+            return f"  {name:<34} (none)"
+        return (f"  {name:<34} {np.median(v):8.1f} {np.percentile(v, 90):8.1f} {max(v):8.1f}"
+                f"   n={len(v)}")
+
+    print(f"browser side: {n_letters} letters (mouse and pen alternately), JupyterLab + chromium")
+    print(f"  {'measure':<34} {'median':>8} {'p90':>8} {'max':>8}  (ms)")
+    print(line("pen-up -> avatar first frame", first))
+    print(line("pen-up -> pad reply frame", reply))
+    print(line("kernel: ink callbacks", kernel))
+    print(line("baseline: echo round trip", echo))
+    if echo and first:
+        base = float(np.median(echo))
+        print(f"  ratios to the echo baseline: first frame {np.median(first) / base:.2f}, "
+              f"reply {np.median(reply) / base:.2f}")
+    if first:
+        verdict = "meets" if np.median(first) < TARGET_MS else "misses"
+        print(f"  median pen-up -> first frame {np.median(first):.1f} ms {verdict} the "
+              f"{TARGET_MS:.0f} ms target")
+
+
+def main(argv: list[str] | None = None) -> None:
+    import os
+
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(f"machine: {os.cpu_count()} cores, load average {load} (1, 5, 15 min) at start")
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--letters", type=int, default=12)
+    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--no-browser", action="store_true")
+    args = parser.parse_args(argv)
+    kernel_side(args.repeats)
+    if not args.no_browser:
+        browser_side(args.letters)
+
+
+if __name__ == "__main__":
+    main()
