@@ -204,18 +204,20 @@ class Activity:
 
 
 def detect_activity(motion: Motion, *, threshold_fraction: float = 0.1,
-                    min_threshold_rad_s: float = 0.2) -> Activity:
+                    min_threshold_rad_s: float = 0.2, min_active_s: float = 0.06) -> Activity:
     """Onset and offset of movement from the whole body's angular speed.
 
-    The speed of a frame is the root sum of squares of all joints' speeds.
-    Onset is the first frame above the threshold, offset the last, with
-    threshold ``max(threshold_fraction * peak, min_threshold_rad_s)``. Noise
+    The speed of a frame is the root sum of squares of all joints' speeds,
+    the threshold ``max(threshold_fraction * peak, min_threshold_rad_s)``.
+    Only runs of at least `min_active_s` above it count as movement, so a
+    twitch in the still parts does not move the onset. Onset is the first
+    frame of the first such run, offset the last frame of the last. Noise
     inflates speeds: smooth the motion first (`smooth_rotations`).
 
     Raises
     ------
     ValueError
-        If nothing moves faster than the threshold.
+        If nothing moves faster than the threshold for long enough.
     """
     if not 0 < threshold_fraction < 1:
         raise ValueError(f"expected threshold_fraction in (0, 1), got {threshold_fraction!r}")
@@ -223,12 +225,18 @@ def detect_activity(motion: Motion, *, threshold_fraction: float = 0.1,
     total = np.sqrt(np.sum(speed**2, axis=1))
     peak = float(total.max())
     thr = max(threshold_fraction * peak, float(min_threshold_rad_s))
-    above = np.flatnonzero(total > thr)
-    if len(above) == 0:
+    above = np.concatenate([[False], total > thr, [False]])
+    edges = np.flatnonzero(np.diff(above.astype(np.int8)))
+    run_starts, run_stops = edges[0::2], edges[1::2]  # stops are exclusive
+    min_frames = max(1, round(min_active_s / motion.frame_time_s))
+    long_runs = np.flatnonzero(run_stops - run_starts >= min_frames)
+    if len(long_runs) == 0:
         raise ValueError(
-            f"no movement found: peak angular speed {peak:.3f} rad/s is below the threshold "
-            f"{thr:.3f} rad/s")
-    return Activity(int(above[0]), int(above[-1]), motion.frame_time_s, thr, peak)
+            f"no movement found: peak angular speed {peak:.3f} rad/s, threshold "
+            f"{thr:.3f} rad/s, never exceeded for {min_active_s} s")
+    onset = int(run_starts[long_runs[0]])
+    offset = int(run_stops[long_runs[-1]]) - 1
+    return Activity(onset, offset, motion.frame_time_s, thr, peak)
 
 
 def trim_motion(motion: Motion, start_frame: int, stop_frame: int) -> Motion:

@@ -128,6 +128,16 @@ def test_activity_onset_and_offset_of_a_swing():
         detect_activity(Motion(("a",), quat.identity((20, 1)), 0.02))
 
 
+def test_a_twitch_in_the_still_part_does_not_move_the_onset():
+    m = still_move_still(40)
+    rot = np.array(m.rotations)
+    rot[10, 0] = quat.quat_from_rotvec([0.0, 0.05, 0.0])  # one frame, 3 degrees off
+    twitchy = m.with_rotations(rot)
+    assert detect_activity(twitchy).onset_frame == detect_activity(m).onset_frame
+    # counted as movement if runs of one frame are allowed
+    assert detect_activity(twitchy, min_active_s=0.02).onset_frame <= 11
+
+
 def test_aligned_takes_start_moving_together():
     takes = [still_move_still(lead) for lead in (12, 37, 60)]
     aligned = align_takes(takes, pre_roll_s=0.1, post_roll_s=0.1)
