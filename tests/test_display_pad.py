@@ -162,3 +162,14 @@ def test_draw_ink_and_prompt_do_not_fail(pad):
     pad.draw_ink(ink)
     pad.set_prompt("write w fast")
     assert pad._prompt == "write w fast"
+
+
+def test_letter_start_callback_fires_once_per_letter(pad):
+    starts = []
+    pad.on_letter_start(lambda: starts.append(pad.n_letters))
+    pad.letter_gap_ms = 100.0
+    _write(pad, [_row(0, 0, 0.0), _row(5, 0, 5.0)], end=False)
+    _write(pad, [_row(0, 5, 50.0), _row(5, 5, 55.0)], end=False)
+    pad.handle_message({"kind": "end"})
+    _write(pad, [_row(0, 0, 500.0), _row(5, 0, 505.0)])
+    assert starts == [0, 1]

@@ -131,3 +131,13 @@ def test_bad_options(library, wb):
         Workbench(wb.pipeline, mode="draw")
     with pytest.raises(ValueError, match="mode must be one of"):
         wb.mode = "x"
+
+
+def test_a_new_letter_pauses_the_playing_gesture(wb):
+    write(wb, zigzag_rows())
+    assert wb.avatar.playing
+    wb.pad.handle_message({"kind": "down", "pointer_type": "pen", "points": zigzag_rows()[:1]})
+    assert not wb.avatar.playing
+    wb.pad.handle_message({"kind": "move", "points": zigzag_rows()[1:-1]})
+    wb.pad.handle_message({"kind": "up", "points": zigzag_rows()[-1:], "end": True})
+    assert wb.avatar.playing and wb.last_result.gesture == "wave"

@@ -163,6 +163,7 @@ class PenPad(widgets.GridBox):
         )
         self.add_class("gesturelab-pad")
         self._ink_callbacks: list[Callable[[Ink], None]] = []
+        self._down_callbacks: list[Callable[[], None]] = []
         self._pointer_type: str | None = None
         self._current: list[np.ndarray] = []
         self._strokes: list[Stroke] = []
@@ -189,6 +190,13 @@ class PenPad(widgets.GridBox):
             self._ink_callbacks.remove(callback)
         else:
             self._ink_callbacks.append(callback)
+
+    def on_letter_start(self, callback: Callable[[], None], *, remove: bool = False) -> None:
+        """Call ``callback()`` at the first pen-down of each new letter."""
+        if remove:
+            self._down_callbacks.remove(callback)
+        else:
+            self._down_callbacks.append(callback)
 
     @property
     def letter_gap_ms(self) -> float:
@@ -257,6 +265,8 @@ class PenPad(widgets.GridBox):
             self._strokes = []
             self._finished = False
             self.clear_ink()
+            for callback in list(self._down_callbacks):
+                callback()
         origin = content.get("time_origin_ms")
         if isinstance(origin, int | float):
             self.time_origin_ms = float(origin)

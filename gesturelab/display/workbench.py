@@ -164,6 +164,8 @@ class Workbench(widgets.VBox):
         self.avatar = _make_avatar(pipeline) if avatar is None else avatar
         self.plots = plots if plots is not None else self._make_plots()
         self.results: list[PipelineResult] = []
+        #: Pause the avatar at each new letter's first pen-down.
+        self.pause_while_writing = True
         #: Pen-up (browser ms) of each motion sent to the avatar, by its
         #: show count, so a first-frame report can be matched to its letter.
         self._up_ms_by_show: dict[int, float | None] = {}
@@ -211,6 +213,7 @@ class Workbench(widgets.VBox):
         self.gesture_choice.observe(self._gesture_changed, names="value")
         self.play_button.on_click(lambda _b: self.perform_sliders())
         self.pad.on_ink(self.handle_ink)
+        self.pad.on_letter_start(self._letter_started)
         self.panel.on_range_change(self.tune_range)
         clear = widgets.Button(description="clear pad", icon="eraser")
         clear.on_click(lambda _b: self.pad.clear_ink())
@@ -378,6 +381,13 @@ class Workbench(widgets.VBox):
         )
         for cb in list(self._result_callbacks):
             cb(result)
+
+    def _letter_started(self) -> None:
+        # A new letter means a new gesture is coming: stop the old one, which
+        # also frees the browser (software WebGL draws every playing frame)
+        # for the ink and for the reaction at the pen-up.
+        if self.pause_while_writing and getattr(self.avatar, "playing", False):
+            self.avatar.pause()
 
     def _first_frame(self, report: dict) -> None:
         up_ms = self._up_ms_by_show.pop(int(report.get("token", -1)), None)
