@@ -71,7 +71,10 @@ __all__ = [
 N_POINTS = 32
 
 #: $P's epsilon: ``floor(n ** (1 - EPSILON))`` is the step between start points.
-EPSILON = 0.5
+#: The paper uses 0.5 (7 starts of 32); 0.25 (3 starts: 0, 13, 26) was as
+#: accurate on the $1 logs and on the authored letters, and faster (see
+#: docs/recognition.md).
+EPSILON = 0.25
 
 #: A weighted mean matched-point distance (in letter sizes) that scores 0.
 SCORE_SCALE = 0.2
@@ -600,7 +603,8 @@ class Recognizer:
     n_points : int
         Points per resampled cloud.
     epsilon : float
-        $P's start-point parameter in [0, 1] (0.5: ``floor(sqrt(n))`` apart).
+        $P's start-point parameter in [0, 1]: starts ``floor(n ** (1 - epsilon))``
+        apart (the paper's 0.5: ``floor(sqrt(n))``; 1: every point).
     allowed_labels : iterable of str, optional
         If given, a template with any other label is refused (for instance
         the letters the gesture library binds).

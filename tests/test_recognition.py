@@ -186,7 +186,8 @@ def test_normalize_rejects_a_single_position_and_nan():
 
 def test_weights_and_starts_by_hand():
     np.testing.assert_allclose(match_weights(4), [1.0, 0.75, 0.5, 0.25])
-    np.testing.assert_array_equal(start_indices(32), [0, 5, 10, 15, 20, 25, 30])
+    np.testing.assert_array_equal(start_indices(32, 0.5), [0, 5, 10, 15, 20, 25, 30])
+    np.testing.assert_array_equal(start_indices(32), [0, 13, 26])  # the default, 0.25
     np.testing.assert_array_equal(start_indices(9, 0.5), [0, 3, 6])
     np.testing.assert_array_equal(start_indices(5, 1.0), [0, 1, 2, 3, 4])
 
