@@ -16,6 +16,7 @@ from gesturelab.display.avatar import (
     head_spheres_m,
     joint_radii_m,
     limb_specs,
+    look_at_quaternion,
 )
 
 pytest.importorskip("pythreejs")
@@ -180,6 +181,38 @@ def test_framing_keeps_every_point_in_view(skeleton, aspect):
         frame_figure(np.full((2, 3), np.nan))
 
 
+def test_look_at_points_the_camera_minus_z_at_the_target_with_x_level():
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        eye, target = rng.normal(size=3) * 3, rng.normal(size=3)
+        q = look_at_quaternion(eye, target)
+        view_dir = quat.rotate_vectors(q, [0.0, 0.0, -1.0])
+        want = (target - eye) / np.linalg.norm(target - eye)
+        np.testing.assert_allclose(view_dir, want, atol=1e-9)
+        assert abs(quat.rotate_vectors(q, [1.0, 0.0, 0.0])[1]) < 1e-9
+        assert quat.rotate_vectors(q, [0.0, 1.0, 0.0])[1] > 0
+    # Straight ahead along -z from +z: no rotation.
+    np.testing.assert_allclose(look_at_quaternion([0, 0, 5], [0, 0, 0]), [0, 0, 0, 1], atol=1e-12)
+    with pytest.raises(ValueError, match="camera and target coincide"):
+        look_at_quaternion([1, 2, 3], [1, 2, 3])
+    with pytest.raises(ValueError, match="straight up or down"):
+        look_at_quaternion([0, 5, 0], [0, 0, 0])
+
+
+def test_the_view_frames_the_motion_as_state(skeleton, library):
+    view = AvatarView(skeleton)
+    protos = library["wave"].prototypes
+    motion = Synthesizer(protos)(_mid(protos))
+    view.show_motion(motion)
+    fr = frame_figure(skeleton.positions_m(motion.rotations), aspect=480 / 420)
+    # The stage moves the target to the origin, where the orbit controls look.
+    np.testing.assert_allclose(view.stage.position, -fr.target_m)
+    np.testing.assert_allclose(view.camera.position, fr.camera_m - fr.target_m)
+    np.testing.assert_allclose(view.camera.quaternion, fr.camera_quaternion)
+    assert tuple(view.controls.target) == (0, 0, 0)
+    view.close()
+
+
 # -- the widget, without a browser --------------------------------------------------
 
 
@@ -250,7 +283,7 @@ def test_ghosts_play_in_phase_and_are_reused_for_the_same_set(view, library):
         assert a.clip.duration == pytest.approx(protos[v].duration_s)
         assert a.timeScale == pytest.approx(protos[v].duration_s / m1.duration_s)
     assert sent.last("run")["actions"] == [view.action.model_id] + [a.model_id for a in ghosts]
-    roots = [c for c in view.scene.children if c.name.startswith("ghost")]
+    roots = [c for c in view.stage.children if c.name.startswith("ghost")]
     assert len(roots) == 8
     m2 = synth([0.9, 0.1, 0.4])
     view.show_motion(m2, protos)
@@ -261,9 +294,9 @@ def test_ghosts_play_in_phase_and_are_reused_for_the_same_set(view, library):
     view.show_motion(Synthesizer(bow)(_mid(bow)), bow)
     assert len(view.ghost_actions) == 4
     assert set(sent.last("run")["stop"]) >= {a.model_id for a in ghosts}
-    assert len([c for c in view.scene.children if c.name.startswith("ghost")]) == 4
+    assert len([c for c in view.stage.children if c.name.startswith("ghost")]) == 4
     view.ghost_box.value = False
-    assert not [c for c in view.scene.children if c.name.startswith("ghost")]
+    assert not [c for c in view.stage.children if c.name.startswith("ghost")]
     assert sent.last("pause")["actions"] == [a.model_id for a in view.ghost_actions]
 
 
@@ -330,5 +363,5 @@ def test_beside_layout_places_ghosts_in_a_row(skeleton, library):
     view.show_motion(Synthesizer(protos)(_mid(protos)), protos)
     xs = [g.root.position[0] for g in view._ghosts]
     assert xs == sorted(xs) and xs[0] > 0 and len(set(xs)) == 4
-    # The camera moved to take them in.
-    assert view.controls.target[0] > 0
+    # The stage moved left to take them in.
+    assert view.stage.position[0] < 0

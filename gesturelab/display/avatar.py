@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from .. import quat
 from ..motion import Motion, PrototypeSet, Skeleton, Vertex
@@ -43,6 +43,7 @@ __all__ = [
     "frame_figure",
     "ghost_time_scales",
     "limb_specs",
+    "look_at_quaternion",
     "row_spacing_m",
 ]
 
@@ -399,11 +400,39 @@ class Framing:
         Camera position: in front (+z) and slightly above the target.
     extent_m : float
         Largest half-size of the box.
+    camera_quaternion : ndarray, shape (4,)
+        The camera's orientation looking at the target with +y up (a three.js
+        camera looks along its local -z). Set as state rather than by a
+        ``lookAt`` message, so a page that connects later sees it too.
     """
 
     target_m: NDArray[np.float64]
     camera_m: NDArray[np.float64]
     extent_m: float
+    camera_quaternion: NDArray[np.float64]
+
+
+def look_at_quaternion(eye_m: ArrayLike, target_m: ArrayLike) -> NDArray[np.float64]:
+    """Orientation of a camera at `eye_m` looking at `target_m`, +y up, shape (4,).
+
+    The camera's local -z points at the target and its local x stays
+    horizontal. Raises ValueError if the two points coincide or the view is
+    straight up or down.
+    """
+    from scipy.spatial.transform import Rotation
+
+    eye = np.asarray(eye_m, dtype=np.float64)
+    fwd = np.asarray(target_m, dtype=np.float64) - eye
+    norm = np.linalg.norm(fwd)
+    if norm < 1e-12:
+        raise ValueError(f"camera and target coincide at {eye.tolist()}")
+    z_axis = -fwd / norm
+    x_axis = np.cross([0.0, 1.0, 0.0], z_axis)
+    if np.linalg.norm(x_axis) < 1e-9:
+        raise ValueError("a camera looking straight up or down has no horizontal x axis")
+    x_axis /= np.linalg.norm(x_axis)
+    y_axis = np.cross(z_axis, x_axis)
+    return Rotation.from_matrix(np.stack([x_axis, y_axis, z_axis], axis=1)).as_quat()
 
 
 def frame_figure(
@@ -440,7 +469,8 @@ def frame_figure(
     # Distance from the box's front face at which its height and width fit.
     dist = margin * max(half[1] / tan_v, half[0] / tan_h) + half[2]
     camera = center + np.array([0.0, 0.18 * dist, dist])
-    return Framing(_readonly(center), _readonly(camera), float(half.max()))
+    q = look_at_quaternion(camera, center)
+    return Framing(_readonly(center), _readonly(camera), float(half.max()), _readonly(q))
 
 
 # -- widget part ---------------------------------------------------------------
@@ -647,26 +677,26 @@ class AvatarView:
         # The ground (y = 0) under a figure that stands above it; else its feet.
         floor.position = (0.0, min(0.0, float(rest[:, 1].min())), 0.0)
         self._floor = floor
-        fr = frame_figure(rest, aspect=self._aspect)
+        # Figures and floor stand on a stage that is moved so the framed
+        # target sits at the origin: OrbitControls then orbit the right point
+        # from their default target, and the framing is plain synced state
+        # (a controls target or a lookAt message set before a page connects
+        # is overridden when the controls are made there).
+        self.stage = three.Group(name="stage", children=(self.result.root, floor))
         self.camera = three.PerspectiveCamera(
-            fov=35,
-            aspect=self._aspect,
-            near=0.01,
-            far=100.0 * self._height_m,
-            position=tuple(fr.camera_m),
+            fov=35, aspect=self._aspect, near=0.01, far=100.0 * self._height_m
         )
         key = three.DirectionalLight(color="#ffffff", intensity=0.6, position=(1.5, 3.0, 2.5))
         fill = three.DirectionalLight(color="#ffffff", intensity=0.25, position=(-2.0, 1.0, -1.0))
         self._static = (
-            floor,
             self.camera,
             key,
             fill,
             three.AmbientLight(color="#ffffff", intensity=0.4),
         )
-        self.scene = three.Scene(children=(self.result.root, *self._static), background="#f4f2ee")
-        self.controls = three.OrbitControls(controlling=self.camera, target=tuple(fr.target_m))
-        self.camera.lookAt(tuple(fr.target_m))
+        self.scene = three.Scene(children=(self.stage, *self._static), background="#f4f2ee")
+        self.controls = three.OrbitControls(controlling=self.camera)
+        self._apply_framing(frame_figure(rest, aspect=self._aspect))
         self.renderer = three.Renderer(
             scene=self.scene,
             camera=self.camera,
@@ -921,9 +951,9 @@ class AvatarView:
 
     def _show_ghosts(self) -> None:
         n = len(self._ghost_clips) if self.ghost_box.value else 0
-        children = (self.result.root, *(g.root for g in self._ghosts[:n]), *self._static)
-        if tuple(self.scene.children) != children:
-            self.scene.children = children
+        children = (self.result.root, *(g.root for g in self._ghosts[:n]), self._floor)
+        if tuple(self.stage.children) != children:
+            self.stage.children = children
 
     def _update_framing(self) -> None:
         pts = [self.skeleton.positions_m(self.motion.rotations, self.motion.root_translation_m)]
@@ -932,10 +962,13 @@ class AvatarView:
             for rig in self._ghosts[: len(self._ghost_clips)]:
                 pts.append(rest + np.array(rig.root.position))
         pts_all = np.concatenate([p.reshape(-1, 3) for p in pts])
-        fr = frame_figure(pts_all, aspect=self._aspect)
-        self.camera.position = tuple(float(c) for c in fr.camera_m)
-        self.controls.target = tuple(float(c) for c in fr.target_m)
-        self.camera.lookAt(tuple(float(c) for c in fr.target_m))
+        self._apply_framing(frame_figure(pts_all, aspect=self._aspect))
+
+    def _apply_framing(self, fr: Framing) -> None:
+        self.stage.position = tuple(float(-c) for c in fr.target_m)
+        with self.camera.hold_sync():
+            self.camera.position = tuple(float(c) for c in fr.camera_m - fr.target_m)
+            self.camera.quaternion = tuple(float(c) for c in fr.camera_quaternion)
 
     def _action_ids(self) -> list[str]:
         ids = [] if self._clip is None else [self._clip.action.model_id]
