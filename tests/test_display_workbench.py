@@ -48,7 +48,9 @@ def wb(library):
         {POOLED: {"size": Range(1000.0, 8000.0, 32000.0), "speed": Range(1.0, 0.4, 0.2)}},
     )
     rec = Recognizer([as_ink(zigzag_rows()).with_label("w"), as_ink(arch_rows()).with_label("n")])
-    return Workbench(Pipeline(library, recognizer=rec, stages=default_stages(cal)))
+    bench = Workbench(Pipeline(library, recognizer=rec, stages=default_stages(cal)))
+    bench.plots.enabled.value = False  # drawing costs; one test turns it on
+    return bench
 
 
 def write(wb, rows, pointer_type="mouse"):
@@ -60,6 +62,7 @@ def write(wb, rows, pointer_type="mouse"):
 
 
 def test_pen_letter_runs_the_pipeline_and_reaches_every_view(wb):
+    wb.plots.enabled.value = True
     write(wb, zigzag_rows(pressure=0.7), pointer_type="pen")
     res = wb.last_result
     assert res.letter == "w" and res.gesture == "wave"
@@ -141,3 +144,11 @@ def test_a_new_letter_pauses_the_playing_gesture(wb):
     wb.pad.handle_message({"kind": "move", "points": zigzag_rows()[1:-1]})
     wb.pad.handle_message({"kind": "up", "points": zigzag_rows()[-1:], "end": True})
     assert wb.avatar.playing and wb.last_result.gesture == "wave"
+
+
+def test_plots_follow_the_joints_that_move(library):
+    from gesturelab.display.workbench import moving_joints
+
+    # A wave is an arm gesture, a nod a head gesture.
+    assert all("right" in j for j in moving_joints(library["wave"].prototypes))
+    assert set(moving_joints(library["nod"].prototypes)) & {"neck", "head"}

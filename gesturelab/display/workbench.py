@@ -24,13 +24,14 @@ from collections.abc import Callable
 from typing import Any, Literal
 
 import ipywidgets as widgets
+import numpy as np
 
 from ..ink import Ink
 from ..pipeline import Pipeline, PipelineResult
 from .pad import PenPad
 from .panel import FeaturesPanel
 
-__all__ = ["TrajectoryPlots", "Workbench"]
+__all__ = ["TrajectoryPlots", "Workbench", "moving_joints"]
 
 Mode = Literal["letter", "select"]
 MODES = ("letter", "select")
@@ -42,14 +43,26 @@ def _png(fig: Any) -> bytes:
     return buf.getvalue()
 
 
-def _curve_joints(skeleton: Any, effector: str, *, n: int = 2) -> list[str]:
-    """The `n` joints above `effector` that bend (its parent, grandparent...)."""
-    j = skeleton.index(effector)
-    out = []
-    while len(out) < n and skeleton.parents[j] > 0:
-        j = skeleton.parents[j]
-        out.append(skeleton.joint_names[j])
-    return out[::-1] or [effector]
+def moving_joints(prototypes: Any, *, n: int = 2) -> list[str]:
+    """The `n` joints that turn furthest from their first pose in any prototype.
+
+    Parameters
+    ----------
+    prototypes : PrototypeSet
+
+    Returns
+    -------
+    list of str
+        In skeleton order.
+    """
+    from .. import quat
+
+    reach = np.zeros(len(prototypes.joint_names))
+    for v in prototypes.vertices:
+        rot = prototypes[v].rotations
+        reach = np.maximum(reach, quat.angle_between(rot, rot[:1]).max(axis=0))
+    top = sorted(np.argsort(-reach, kind="stable")[:n].tolist())
+    return [prototypes.joint_names[j] for j in top]
 
 
 class TrajectoryPlots(widgets.VBox):
@@ -65,15 +78,19 @@ class TrajectoryPlots(widgets.VBox):
         from matplotlib.figure import Figure
 
         self.skeleton = skeleton
-        self._angles_fig = Figure(figsize=(8.4, 3.6))
+        self._angles_fig = Figure(figsize=(8.4, 5.0))
         self._path_fig = Figure(figsize=(7.0, 3.4))
         self.angles = widgets.Image(format="png", layout=widgets.Layout(max_width="680px"))
         self.path = widgets.Image(format="png", layout=widgets.Layout(max_width="560px"))
         self.enabled = widgets.Checkbox(value=True, description="update plots", indent=False)
         self.caption = widgets.HTML("<i>trajectories appear after the first gesture</i>")
         self.n_drawn = 0
+        self._joints: dict[str, list[str]] = {}
         super().__init__(
-            [widgets.HBox([self.enabled, self.caption]), widgets.HBox([self.angles, self.path])]
+            [
+                widgets.HBox([self.enabled, self.caption]),
+                widgets.HBox([self.angles, self.path], layout=widgets.Layout(flex_flow="row wrap")),
+            ]
         )
         self.add_class("gesturelab-plots")
 
@@ -85,7 +102,9 @@ class TrajectoryPlots(widgets.VBox):
         effector = (
             gesture.end_effectors[0] if gesture.end_effectors else self.skeleton.joint_names[-1]
         )
-        joints = _curve_joints(self.skeleton, effector)
+        if gesture.name not in self._joints:
+            self._joints[gesture.name] = moving_joints(gesture.prototypes, n=3)
+        joints = self._joints[gesture.name]
         self._angles_fig.clear()
         plots.joint_angle_figure(
             gesture.prototypes, result.motion, joints, x="both", fig=self._angles_fig

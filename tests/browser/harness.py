@@ -8,6 +8,7 @@ software, as root, without a GPU.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import secrets
@@ -163,6 +164,15 @@ def open_notebook(page: Any, lab: Lab, name: str, *, timeout_s: float = 60.0) ->
         " === 'idle'",
         timeout=timeout_s * 1000,
     )
+
+
+def dismiss_news_prompt(page: Any) -> None:
+    """Answer JupyterLab's "get notified about news?" toast, so it covers nothing."""
+    from playwright.sync_api import Error as PlaywrightError
+
+    button = page.locator(".jp-toast-button", has_text="No")
+    with contextlib.suppress(PlaywrightError):  # the toast may never come
+        button.first.click(timeout=3000)
 
 
 def run_all_cells(page: Any) -> None:

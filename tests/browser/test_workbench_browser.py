@@ -36,6 +36,7 @@ def workbench_page(lab, browser_context):
     errors: list[str] = []
     page.on("pageerror", lambda exc: errors.append(str(exc)))
     harness.open_notebook(page, lab, NOTEBOOK)
+    harness.dismiss_news_prompt(page)
     harness.run_all_cells(page)
     page.wait_for_selector(".gesturelab-pad-overlay", timeout=60_000)
     page.wait_for_selector(".gesturelab-avatar canvas", timeout=60_000)
