@@ -11,7 +11,8 @@ Prints:
 4. the time per recognition with 16 classes x 5 templates against two
    baselines measured in the same run: the paper's matcher as plain Python
    loops (`naive_cloud_distance` over every template) and the vectorised
-   matcher without pruning (`Recognizer.distances`); ratios are printed.
+   matcher without pruning (`Recognizer.distances`); ratios are printed;
+5. accuracy and time for three values of $P's start-point parameter epsilon.
 
 Usage::
 
@@ -32,9 +33,12 @@ import numpy as np
 from gesturelab.ink_io import DOLLAR1_SPEEDS, load_dollar1
 from gesturelab.recognition import (
     DEFAULT_THRESHOLD,
+    EPSILON,
+    N_POINTS,
     Recognizer,
     default_recognizer,
     naive_cloud_distance,
+    start_indices,
 )
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "datasets" / "dollar1"
@@ -58,7 +62,7 @@ def user_dependent(by_cell, rng, reps):
     return hits
 
 
-def user_independent(gestures, rng, reps, n_tmpl):
+def user_independent(gestures, rng, reps, n_tmpl, *, epsilon=EPSILON):
     """Accuracy with templates drawn from the other writers."""
     subjects = sorted({g.subject for g in gestures})
     hits = []
@@ -73,7 +77,7 @@ def user_independent(gestures, rng, reps, n_tmpl):
             for shape in sorted(pool):
                 order = rng.permutation(len(pool[shape]))[:n_tmpl]
                 templates += [pool[shape][i] for i in order]
-            rec = Recognizer(templates, threshold=0.0)
+            rec = Recognizer(templates, threshold=0.0, epsilon=epsilon)
             pick = rng.choice(len(tests), size=48, replace=False)
             hits += [rec.recognize(tests[i]).label == tests[i].label for i in pick]
     return hits
@@ -190,6 +194,8 @@ def main(argv=None) -> None:
     if not args.timing_only:
         accuracy_and_scores(gestures, by_cell, rng, args.reps)
     timing(by_cell)
+    if not args.timing_only:
+        epsilon_study(gestures, by_cell, rng)
 
 
 def accuracy_and_scores(gestures, by_cell, rng, reps) -> None:
@@ -227,6 +233,32 @@ def accuracy_and_scores(gestures, by_cell, rng, reps) -> None:
     for shape, sc in sorted(outside.items()):
         print(f"   {shape:>17}: kept {100 * np.mean(np.array(sc) >= DEFAULT_THRESHOLD):5.1f}%")
 
+
+
+def epsilon_study(gestures, by_cell, rng) -> None:
+    """Section 5: $P's start-point parameter, accuracy and time."""
+    print("\n5. epsilon (start points): the paper's 0.5 against the default and 0")
+    print(f"   {'epsilon':>7} {'starts':>6} {'user-dep. 5/class':>18} {'user-indep. 5/class':>20}"
+          f" {'CPU per call':>13}")
+    for eps in (0.5, EPSILON, 0.0):
+        seed = int(rng.integers(1 << 31))
+        dep, cpu = [], []
+        sub = np.random.default_rng(seed)
+        for by_shape in by_cell.values():
+            for _ in range(4):
+                templates, tests = [], []
+                for shape in sorted(by_shape):
+                    order = sub.permutation(len(by_shape[shape]))
+                    templates += [by_shape[shape][i] for i in order[:5]]
+                    tests += [by_shape[shape][i] for i in order[5:]]
+                rec = Recognizer(templates, threshold=0.0, epsilon=eps)
+                t0 = time.thread_time()
+                dep += [rec.recognize(ink).label == ink.label for ink in tests]
+                cpu.append((time.thread_time() - t0) / len(tests))
+        ind = user_independent(gestures, np.random.default_rng(seed), 3, 5, epsilon=eps)
+        print(f"   {eps:7.2f} {len(start_indices(N_POINTS, eps)):6d} "
+              f"{100 * np.mean(dep):17.2f}% {100 * np.mean(ind):19.2f}% "
+              f"{1e3 * statistics.median(cpu):10.3f} ms")
 
 
 def timing(by_cell) -> None:

@@ -49,6 +49,7 @@ from .ink_io import read_inks_json, write_inks_json
 __all__ = [
     "DEFAULT_TEMPLATES_PATH",
     "DEFAULT_THRESHOLD",
+    "EPSILON",
     "N_POINTS",
     "SCORE_SCALE",
     "Recognition",
