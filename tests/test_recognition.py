@@ -481,9 +481,9 @@ def test_default_templates_ship_inside_the_repository(defaults):
 
 
 def test_default_templates_leave_one_out(defaults):
-    # Each authored template recognised by all the others. Measured: 82 of
-    # 84; the misses are a hooked i and a footed t read as l (one point of
-    # 32 for the dot, a short bar), see docs/recognition.md.
+    # Each authored template recognised by all the others. Measured: 83 of
+    # 84; the miss is a stem-first t read as a footed l (a short bar), see
+    # docs/recognition.md. i, t and l are the letters close as clouds.
     misses = []
     for i, ink in enumerate(defaults):
         rest = [other for j, other in enumerate(defaults) if j != i]
