@@ -3,21 +3,41 @@
 Pipeline stages, one module each:
 
 ink -> features -> calibration -> recognition -> mapping -> synthesis -> display
-tracker -> joints -> prototypes
+tracker -> joints -> capture -> prototypes (the gesture library)
 
-The core (everything but ``gesturelab.display`` and ``gesturelab.tracker``'s
-serial port) needs only numpy and scipy.
+The core (everything but ``gesturelab.display`` and the serial port in
+``gesturelab.tracker.port``) needs only numpy and scipy; neither of those two
+is imported here, so ``import gesturelab`` works with no Jupyter or pyserial.
 """
 
 from . import quat
+from .calibration import Calibration
+from .data import load_gesture, load_library, load_skeleton
+from .ink import Ink, Stroke
+from .library import Gesture, GestureLibrary
+from .mapping import Expression, direct_map, fit_decorrelated_map
 from .motion import Motion, PrototypeSet, Skeleton, vertices
+from .recognition import Recognizer, default_recognizer
 from .synthesis import Synthesizer, synthesize, vertex_weights
 
 __all__ = [
+    "Calibration",
+    "Expression",
+    "Gesture",
+    "GestureLibrary",
+    "Ink",
     "Motion",
     "PrototypeSet",
+    "Recognizer",
     "Skeleton",
+    "Stroke",
     "Synthesizer",
+    "default_recognizer",
+    "direct_map",
+    "fit_decorrelated_map",
+    "load_gesture",
+    "load_library",
+    "load_skeleton",
     "quat",
     "synthesize",
     "vertex_weights",
