@@ -81,7 +81,8 @@ def test_clip_arrays_keep_xyzw_order_exactly_for_a_continuous_motion(skeleton):
     rot[:, 2] = [[0.0, 0.0, np.sin(a / 2), np.cos(a / 2)] for a in (0.0, 0.3, 0.6)]
     motion = Motion(skeleton.joint_names, rot, 0.5)
     arr = clip_arrays(skeleton, motion)
-    np.testing.assert_allclose(arr.values[2].reshape(3, 4), rot[:, 2], atol=1e-7)
+    assert arr.joints == (2,)  # the others rest
+    np.testing.assert_allclose(arr.values[0].reshape(3, 4), rot[:, 2], atol=1e-7)
     np.testing.assert_array_equal(arr.times_s, [0.0, 0.5, 1.0])
     assert arr.duration_s == 1.0
 
@@ -102,6 +103,22 @@ def test_clip_arrays_follow_the_motion_joint_order_and_root_translation(skeleton
     assert arr.track_names[-1] == f"{names[0]}.position"
     pos = arr.values[-1].reshape(-1, 3)
     np.testing.assert_allclose(pos, skeleton.offsets_m[0] + base.root_translation_m, atol=1e-6)
+
+
+def test_joints_held_at_rest_get_no_track(skeleton):
+    motion = _random_motion(skeleton, 12, seed=6)
+    rot = np.array(motion.rotations)
+    rot[:, [0, 5]] = quat.identity(())
+    rot[:, 7] = -quat.identity(())  # the same rotation, other sign
+    rot[3, 9] = quat.quat_from_rotvec([1e-4, 0.0, 0.0])  # moves once, a little
+    rot[:, 9] = np.where(np.arange(12)[:, None] == 3, rot[:, 9], quat.identity(()))
+    still = motion.with_rotations(rot)
+    arr = clip_arrays(skeleton, still)
+    assert arr.joints == tuple(j for j in range(skeleton.n_joints) if j not in (0, 5, 7))
+    names = bone_names(skeleton)
+    assert arr.track_names == tuple(f"{names[j]}.quaternion" for j in arr.joints)
+    full = clip_arrays(skeleton, still, skip_rest_joints=False)
+    assert full.joints == tuple(range(skeleton.n_joints))
 
 
 def test_clip_arrays_reject_unknown_joints_and_wrong_types(skeleton):
@@ -240,9 +257,11 @@ def test_show_motion_builds_a_clip_of_quaternion_tracks(view, skeleton, library)
     view.show_motion(motion, name="nod")
     clip = view.clip
     assert clip.duration == pytest.approx(motion.duration_s)
-    assert [t.name for t in clip.tracks] == [f"{b}.quaternion" for b in bone_names(skeleton)]
-    assert all(isinstance(t, three.QuaternionKeyframeTrack) for t in clip.tracks)
     arr = clip_arrays(skeleton, motion)
+    assert 0 < len(arr.joints) < skeleton.n_joints  # nod holds some joints at rest
+    names = bone_names(skeleton)
+    assert [t.name for t in clip.tracks] == [f"{names[j]}.quaternion" for j in arr.joints]
+    assert all(isinstance(t, three.QuaternionKeyframeTrack) for t in clip.tracks)
     for track, vals in zip(clip.tracks, arr.values, strict=True):
         np.testing.assert_array_equal(track.times, arr.times_s)
         np.testing.assert_array_equal(track.values, vals)
@@ -340,6 +359,11 @@ def test_frontend_messages(view, library):
     msg = {"token": 1, "name": "nod", "received_ms": 2.0, "ready_ms": 4.0, "frame_ms": 12.5}
     view._on_frontend_msg(None, {"type": "first_frame", **msg}, [])
     assert reports == [msg]
+    token = view.ping()
+    assert sent.messages[-1] == {"type": "ping", "token": token}
+    view._on_frontend_msg(None, {"type": "pong", "token": token}, [])
+    view._on_frontend_msg(None, {"type": "pong", "token": 999}, [])  # never sent: ignored
+    assert [p["token"] for p in view.pongs] == [token] and view.pongs[0]["round_trip_s"] >= 0
     view._on_frontend_msg(None, "garbage", [])
 
 

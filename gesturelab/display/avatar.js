@@ -139,7 +139,12 @@ async function stop(model, msg) {
   }
 }
 
-const handlers = { run, pause, seek, stop };
+// A round trip with no widget work, to tell transport from rendering.
+async function ping(model, msg) {
+  model.send({ type: "pong", token: msg.token, received_ms: msg.received_ms });
+}
+
+const handlers = { run, pause, seek, stop, ping };
 
 export default {
   initialize({ model }) {

@@ -140,7 +140,13 @@ def _joint_map(skeleton: Skeleton, motion: Motion) -> list[int]:
     return [index[n] for n in motion.joint_names]
 
 
-def clip_arrays(skeleton: Skeleton, motion: Motion, *, name: str = "motion") -> ClipArrays:
+#: A joint within this angle of identity in every frame gets no track.
+REST_TOLERANCE_RAD = 1e-6
+
+
+def clip_arrays(
+    skeleton: Skeleton, motion: Motion, *, name: str = "motion", skip_rest_joints: bool = True
+) -> ClipArrays:
     """The keyframe arrays of a motion on a skeleton.
 
     Parameters
@@ -152,6 +158,11 @@ def clip_arrays(skeleton: Skeleton, motion: Motion, *, name: str = "motion") -> 
         Local rotations, one keyframe per frame at ``motion.times_s``.
     name : str
         The clip's name.
+    skip_rest_joints : bool
+        Leave out joints that stay at rest (identity, within
+        `REST_TOLERANCE_RAD`) in every frame: a bone no track animates is at
+        rest anyway, and every track is one more widget to send per clip
+        (the shipped gestures hold 6 to 10 of their 16 joints at rest).
 
     Returns
     -------
@@ -165,9 +176,14 @@ def clip_arrays(skeleton: Skeleton, motion: Motion, *, name: str = "motion") -> 
         raise TypeError(f"expected a Motion, got {type(motion).__name__}")
     joints = _joint_map(skeleton, motion)
     bones = bone_names(skeleton)
-    rot = quat.make_continuous(motion.rotations, axis=0).astype(np.float32)
-    names = [f"{bones[j]}.quaternion" for j in joints]
-    values = [_readonly(np.ascontiguousarray(rot[:, k, :]).reshape(-1)) for k in range(len(joints))]
+    rot = quat.make_continuous(motion.rotations, axis=0)
+    keep = list(range(len(joints)))
+    if skip_rest_joints:
+        moved = quat.angle_between(quat.identity(()), rot).max(axis=0) > REST_TOLERANCE_RAD
+        keep = [k for k in keep if moved[k]]
+    rot32 = rot.astype(np.float32)
+    names = [f"{bones[joints[k]]}.quaternion" for k in keep]
+    values = [_readonly(np.ascontiguousarray(rot32[:, k, :]).reshape(-1)) for k in keep]
     if motion.root_translation_m is not None:
         pos = skeleton.offsets_m[0] + motion.root_translation_m
         names.append(f"{bones[0]}.position")
@@ -179,7 +195,7 @@ def clip_arrays(skeleton: Skeleton, motion: Motion, *, name: str = "motion") -> 
         times_s=times,
         track_names=tuple(names),
         values=tuple(values),
-        joints=tuple(joints),
+        joints=tuple(joints[k] for k in keep),
     )
 
 
@@ -668,6 +684,8 @@ class AvatarView:
         self._playing = False
         self._quiet = False
         self.first_frames: list[dict] = []
+        self.pongs: list[dict] = []
+        self._pings: dict[int, float] = {}
         self._first_frame_callbacks: list[Callable[[dict], None]] = []
 
         floor = three.GridHelper(
@@ -887,6 +905,20 @@ class AvatarView:
         """
         self._first_frame_callbacks.append(callback)
 
+    def ping(self) -> int:
+        """Ask the browser to answer at once; the answer lands in `pongs`.
+
+        Each entry has ``token`` and ``round_trip_s`` (kernel to browser and
+        back, by the kernel's clock): the transport's share of a first-frame
+        report's delay. Returns the token.
+        """
+        import time
+
+        token = len(self._pings) + 1
+        self._pings[token] = time.perf_counter()
+        self._send({"type": "ping", "token": token})
+        return token
+
     def close(self) -> None:
         """Close every widget of the view."""
         for c in [*self._retired, *self._ghost_clips, *([self._clip] if self._clip else [])]:
@@ -1068,6 +1100,15 @@ class AvatarView:
                 self.time_slider.value = self.time_slider.max
             finally:
                 self._quiet = False
+        elif kind == "pong":
+            import time
+
+            sent = self._pings.get(content.get("token"))
+            if sent is not None:
+                self.pongs.append(
+                    {"token": content.get("token"), "round_trip_s": time.perf_counter() - sent}
+                )
+                del self.pongs[:-50]
         elif kind == "first_frame":
             keys = ("token", "name", "received_ms", "ready_ms", "frame_ms")
             report = {k: content.get(k) for k in keys}
