@@ -42,6 +42,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "browser"))
 
 TARGET_MS = 50.0
+#: Seconds between pointer samples when the benchmark writes (a 60 Hz mouse).
+PACE_S = 0.016
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -133,10 +135,13 @@ def browser_side(n_letters: int) -> None:
 
             def write(k: int) -> None:
                 path = _letter_path(page, probe, letters[k % len(letters)], size=0.6)
+                # Paced like a hand: one sample every PACE_S.
                 if k % 2:
-                    harness.draw_with_pen(cdp, path, pressures=[0.6] * len(path))
+                    harness.draw_with_pen(
+                        cdp, path, pressures=[0.6] * len(path), interval_s=PACE_S
+                    )
                 else:
-                    harness.draw_with_mouse(page, path)
+                    harness.draw_with_mouse(page, path, interval_s=PACE_S)
 
             def run(count: int, start: int) -> None:
                 for k in range(start, start + count):
@@ -147,6 +152,9 @@ def browser_side(n_letters: int) -> None:
                     time.sleep(0.8)  # let the clip start and the page settle
 
             run(n_letters, 0)
+            log = page.evaluate("() => window.__gesturelab_latency_ms || []")
+            arrive = [e["received_ms"] - e["up_ms"] for e in log]
+            to_frame = [e["frame_ms"] - e["received_ms"] for e in log]
             state = probe.eval_json("wb.state()")
             first = [ms for _name, ms in state["pad"]["first_frame_latencies_ms"]]
             reply = [ms for _seq, ms in state["pad"]["latencies_ms"]]
@@ -171,6 +179,8 @@ def browser_side(n_letters: int) -> None:
     print(f"  {'measure':<34} {'median':>8} {'p90':>8} {'max':>8}  (ms)")
     print(line("pen-up -> avatar first frame", first))
     print(line("pen-up -> pad reply frame", reply))
+    print(line("  of which: pen-up -> reply arrives", arrive))
+    print(line("  of which: reply -> next frame", to_frame))
     print(line("kernel: ink callbacks", kernel))
     print(line("baseline: echo round trip", echo))
     if echo and first:

@@ -173,3 +173,13 @@ def test_letter_start_callback_fires_once_per_letter(pad):
     pad.handle_message({"kind": "end"})
     _write(pad, [_row(0, 0, 500.0), _row(5, 0, 505.0)])
     assert starts == [0, 1]
+
+
+def test_a_new_view_gets_the_ink_redrawn(pad):
+    drawn = []
+    pad.draw_ink = drawn.append
+    assert pad.handle_message({"kind": "ready"}) is None
+    assert drawn == []  # nothing written yet: only the guides
+    ink = _write(pad, [_row(0, 0, 0.0), _row(10, 5, 8.0)])
+    pad.handle_message({"kind": "ready"})
+    assert drawn == [ink]

@@ -87,11 +87,18 @@ function render({ model, el }) {
   // show it, so that is where pen-up latency is read.
   const onCustom = (msg) => {
     if (!msg || msg.kind !== "shown") return;
+    const received = performance.now();
     requestAnimationFrame(() => {
       const now = performance.now();
       const latency = now - msg.up_ms;
       const log = (window.__gesturelab_latency_ms = window.__gesturelab_latency_ms || []);
-      log.push({ seq: msg.seq, up_ms: msg.up_ms, frame_ms: now, latency_ms: latency });
+      log.push({
+        seq: msg.seq,
+        up_ms: msg.up_ms,
+        received_ms: received,
+        frame_ms: now,
+        latency_ms: latency,
+      });
       model.send({ kind: "latency", seq: msg.seq, up_ms: msg.up_ms, frame_ms: now });
     });
   };
@@ -101,6 +108,9 @@ function render({ model, el }) {
   el.addEventListener("pointerup", onUp);
   el.addEventListener("pointercancel", onUp);
   model.on("msg:custom", onCustom);
+  // ipycanvas keeps no drawing for a view made later (Voila renders after
+  // the notebook ran; a second view of the same pad): ask for a redraw.
+  model.send({ kind: "ready" });
   return () => {
     el.removeEventListener("pointerdown", onDown);
     el.removeEventListener("pointermove", onMove);

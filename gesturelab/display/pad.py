@@ -221,7 +221,8 @@ class PenPad(widgets.GridBox):
             ``{"kind": "down", "pointer_type", "time_origin_ms", "points"}``,
             ``{"kind": "move", "points"}``,
             ``{"kind": "up", "points", "end", "cancelled"}``,
-            ``{"kind": "end"}`` or ``{"kind": "latency", "seq", "up_ms", "frame_ms"}``.
+            ``{"kind": "end"}``, ``{"kind": "latency", "seq", "up_ms", "frame_ms"}``
+            or ``{"kind": "ready"}`` (a view was made: redraw).
             ``points`` are rows of `SAMPLE_FIELDS`.
 
         Raises
@@ -246,9 +247,12 @@ class PenPad(widgets.GridBox):
         if kind == "latency":
             self._latency(content)
             return None
+        if kind == "ready":
+            self.redraw()
+            return None
         raise ValueError(
             f"unknown pad message kind {kind!r}; expected one of "
-            "'down', 'move', 'up', 'end', 'latency'"
+            "'down', 'move', 'up', 'end', 'latency', 'ready'"
         )
 
     def _down(self, content: Mapping[str, Any]) -> None:
@@ -364,6 +368,20 @@ class PenPad(widgets.GridBox):
                 layer.fill_style = PROMPT_COLOUR
                 layer.font = "16px sans-serif"
                 layer.fill_text(self._prompt, 10, 24)
+
+    def redraw(self) -> None:
+        """Draw the guides, the prompt and the ink on show again (for a new view)."""
+        self.draw_guides()
+        strokes = list(self._strokes)
+        if self._current:
+            strokes.append(
+                stroke_from_samples(
+                    np.concatenate(self._current), pointer_type=self._pointer_type or ""
+                )
+            )
+        shown = Ink(tuple(strokes)) if strokes else self.last_ink
+        if shown is not None:
+            self.draw_ink(shown)
 
     def draw_ink(self, ink: Ink) -> None:
         """Show `ink` on the ink layer, replacing what is there."""

@@ -377,13 +377,16 @@ class Workbench(widgets.VBox):
         return result
 
     def show(self, result: PipelineResult) -> None:
-        """Send a result to the panel, the avatar and the plots."""
+        """Send a result to the avatar, then the panel and the plots.
+
+        The avatar's messages go first; the panel, status and plots are
+        updated just after the pad has answered the browser (in the same
+        kernel turn when no event loop runs, as in tests), so the new
+        gesture's first frame does not wait behind thirty small widget
+        updates.
+        """
         self.results.append(result)
-        self.panel.show(result)
-        letter = self._tuned_letter()
-        self.panel.set_ranges(self.pipeline.stages.ranges_for(letter))
-        whose = f"letter {letter}" if letter else "pooled"
-        self.panel.range_title.value = f"<b>calibration range</b> <small>({whose})</small>"
+        gesture = None
         if result.motion is not None:
             gesture = self.pipeline.library[result.gesture]
             self._n_shows += 1
@@ -391,13 +394,21 @@ class Workbench(widgets.VBox):
                 self.pad.last_up_ms if result.ink is not None else None
             )
             self.avatar.show_motion(result.motion, prototypes=gesture.prototypes, name=gesture.name)
-            if self.plots is not None:
-                _later(lambda: self.plots.show_result(result, gesture))
+        _later(lambda: self._show_details(result, gesture))
+
+    def _show_details(self, result: PipelineResult, gesture: Any) -> None:
+        self.panel.show(result)
+        letter = self._tuned_letter()
+        self.panel.set_ranges(self.pipeline.stages.ranges_for(letter))
+        whose = f"letter {letter}" if letter else "pooled"
+        self.panel.range_title.value = f"<b>calibration range</b> <small>({whose})</small>"
         total = result.timings_s.get("total")
         took = "" if total is None else f" in {total * 1e3:.1f} ms"
         self.status.value = (
             f"{html.escape(result.gesture)}{took}" if result.gesture else html.escape(result.reason)
         )
+        if gesture is not None and self.plots is not None:
+            self.plots.show_result(result, gesture)
         for cb in list(self._result_callbacks):
             cb(result)
 

@@ -236,12 +236,29 @@ class KernelProbe:
         self.client.stop_channels()
 
 
-def draw_with_mouse(page: Any, points_css: Sequence[tuple[float, float]]) -> None:
-    """Press, move through `points_css` (page CSS pixels) and release the mouse."""
+def _paced(items: Sequence, interval_s: float):
+    """Yield `items`, one every `interval_s` seconds (0: as fast as possible)."""
+    start = time.perf_counter()
+    for k, item in enumerate(items):
+        if interval_s > 0:
+            wait = start + k * interval_s - time.perf_counter()
+            if wait > 0:
+                time.sleep(wait)
+        yield item
+
+
+def draw_with_mouse(
+    page: Any, points_css: Sequence[tuple[float, float]], *, interval_s: float = 0.0
+) -> None:
+    """Press, move through `points_css` (page CSS pixels) and release the mouse.
+
+    `interval_s` paces the moves like a hand (a mouse reports about every
+    16 ms); 0 sends them as fast as the browser takes them.
+    """
     x0, y0 = points_css[0]
     page.mouse.move(x0, y0)
     page.mouse.down()
-    for x, y in points_css[1:]:
+    for x, y in _paced(points_css[1:], interval_s):
         page.mouse.move(x, y)
     page.mouse.up()
 
@@ -252,6 +269,7 @@ def draw_with_pen(
     *,
     pressures: Sequence[float],
     tilt_deg: tuple[float, float] = (20.0, -10.0),
+    interval_s: float = 0.0,
 ) -> None:
     """The same through the DevTools protocol, as a pen with pressure and tilt."""
     tx, ty = tilt_deg
@@ -276,7 +294,7 @@ def draw_with_pen(
     (x0, y0), p0 = points_css[0], pressures[0]
     send("mouseMoved", x0, y0, 0.0, 0)
     send("mousePressed", x0, y0, p0, 1)
-    for (x, y), p in zip(points_css[1:], pressures[1:], strict=True):
+    for (x, y), p in _paced(list(zip(points_css[1:], pressures[1:], strict=True)), interval_s):
         send("mouseMoved", x, y, p, 1)
     x1, y1 = points_css[-1]
     send("mouseReleased", x1, y1, 0.0, 0)
