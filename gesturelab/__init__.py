@@ -17,7 +17,7 @@ from .ink import Ink, Stroke
 from .library import Gesture, GestureLibrary
 from .mapping import Expression, direct_map, fit_decorrelated_map
 from .motion import Motion, PrototypeSet, Skeleton, vertices
-from .recognition import Recognizer, default_recognizer
+from .recognition import Recognition, Recognizer, default_recognizer, load_default_templates
 from .synthesis import Synthesizer, synthesize, vertex_weights
 
 __all__ = [
@@ -28,6 +28,7 @@ __all__ = [
     "Ink",
     "Motion",
     "PrototypeSet",
+    "Recognition",
     "Recognizer",
     "Skeleton",
     "Stroke",
@@ -35,6 +36,7 @@ __all__ = [
     "default_recognizer",
     "direct_map",
     "fit_decorrelated_map",
+    "load_default_templates",
     "load_gesture",
     "load_library",
     "load_skeleton",
