@@ -174,6 +174,15 @@ class Stroke:
             pointer_type=self.pointer_type,
         )
 
+    def __repr__(self) -> str:
+        extras = [n for n in ("pressure", "tilt_deg") if getattr(self, n) is not None]
+        span_ms = float(self.t_ms[-1] - self.t_ms[0]) if len(self.t_ms) else 0.0
+        with_extras = f", with {' and '.join(extras)}" if extras else ""
+        return (
+            f"Stroke({len(self.t_ms)} points over {span_ms:.0f} ms, "
+            f"{self.pointer_type}{with_extras})"
+        )
+
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Stroke):
             return NotImplemented
@@ -359,6 +368,10 @@ class Ink:
 
     def __len__(self) -> int:
         return len(self.strokes)
+
+    def __repr__(self) -> str:
+        strokes = ", ".join(repr(s) for s in self.strokes)
+        return f"Ink(label={self.label!r}, pad_size_px={self.pad_size_px}, strokes=[{strokes}])"
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Ink):
