@@ -367,6 +367,16 @@ def test_frontend_messages(view, library):
     view._on_frontend_msg(None, "garbage", [])
 
 
+def test_close_closes_the_view_widgets(skeleton, library):
+    view = AvatarView(skeleton)
+    protos = library["bow"].prototypes
+    view.show_motion(Synthesizer(protos)(_mid(protos)), protos)
+    owned = [view.renderer, view.camera, view.conductor, view.time_slider, view.action,
+             view.result.bones[3], view._ghosts[0].root, view.ghost_actions[0]]
+    view.close()
+    assert all(w.comm is None for w in owned)
+
+
 def test_bad_input_is_refused(skeleton, library):
     with pytest.raises(TypeError, match="expected a Skeleton, got dict"):
         AvatarView({})

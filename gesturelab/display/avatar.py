@@ -920,11 +920,28 @@ class AvatarView:
         return token
 
     def close(self) -> None:
-        """Close every widget of the view."""
+        """Close every widget of the view (the shared unit geometries stay)."""
         for c in [*self._retired, *self._ghost_clips, *([self._clip] if self._clip else [])]:
             c.close()
-        self.widget.close()
-        self.renderer.close()
+        shared = {id(g) for g in _SHARED.values()}
+        seen: set[int] = set()
+
+        def close_tree(w) -> None:
+            if w is None or id(w) in seen or id(w) in shared:
+                return
+            seen.add(id(w))
+            for child in getattr(w, "children", ()):
+                close_tree(child)
+            w.close()
+
+        for rig in [self.result, *self._ghosts]:
+            close_tree(rig.root)
+            rig.mixer.close()
+        for w in (
+            self.scene, self.stage, self.controls, self.renderer, self.conductor,
+            self._result_material, *self._ghost_materials, self.widget,
+        ):
+            close_tree(w)
 
     # -- internals -------------------------------------------------------------
 
