@@ -167,3 +167,26 @@ def test_pen_letter_carries_pressure_and_tilt(workbench_page, shots_dir):
     )
     assert all(0 < ms < 5_000 for _name, ms in lat), lat
     assert not errors, errors
+
+
+def test_letter_gap_joins_strokes_into_one_ink(workbench_page):
+    page, probe, errors = workbench_page
+    probe.eval_json("setattr(wb.pad, 'letter_gap_ms', 400.0) or 0")
+    try:
+        box = page.locator(".gesturelab-pad-overlay").bounding_box()
+        x, y = box["x"], box["y"]
+        before = probe.eval_json("wb.pad.n_letters")
+        harness.draw_with_mouse(page, [(x + 100, y + 100 + 10 * k) for k in range(8)])
+        harness.draw_with_mouse(page, [(x + 80 + 10 * k, y + 130) for k in range(6)])
+        n_strokes = _wait_for(
+            lambda: probe.eval_json(
+                f"wb.pad.n_letters > {before} and wb.pad.last_ink.n_strokes"
+            ),
+            timeout_s=15,
+            what="the letter to end after the gap",
+        )
+        assert n_strokes == 2
+        assert probe.eval_json("wb.pad.n_letters") == before + 1
+    finally:
+        probe.eval_json("setattr(wb.pad, 'letter_gap_ms', 0.0) or 0")
+    assert not errors, errors
