@@ -271,6 +271,7 @@ def test_show_motion_builds_a_clip_of_quaternion_tracks(view, skeleton, library)
     run = sent.last("run")
     assert run["actions"] == [view.action.model_id] and run["time_s"] == 0.0
     assert view.playing and view.time_slider.max == pytest.approx(motion.duration_s)
+    assert view.ghost_box.disabled  # no prototypes to show
 
 
 def test_swapping_motions_repeatedly_retires_old_clips(view, library):
@@ -314,6 +315,7 @@ def test_ghosts_play_in_phase_and_are_reused_for_the_same_set(view, library):
     assert len(view.ghost_actions) == 4
     assert set(sent.last("run")["stop"]) >= {a.model_id for a in ghosts}
     assert len([c for c in view.stage.children if c.name.startswith("ghost")]) == 4
+    assert not view.ghost_box.disabled
     view.ghost_box.value = False
     assert not [c for c in view.stage.children if c.name.startswith("ghost")]
     assert sent.last("pause")["actions"] == [a.model_id for a in view.ghost_actions]

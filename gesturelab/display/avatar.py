@@ -980,6 +980,7 @@ class AvatarView:
             scales = ghost_time_scales(prototypes, max(self.motion.duration_s, 1e-6))
             for c, s in zip(self._ghost_clips, scales, strict=True):
                 c.action.timeScale = float(s)
+        self.ghost_box.disabled = not self._ghost_clips
         self._show_ghosts()
         return stop
 
