@@ -43,6 +43,7 @@ __all__ = [
     "default_calibration",
     "default_map_params",
     "default_stages",
+    "restyled_ink",
 ]
 
 Method = Literal["exact", "fast"]
@@ -315,8 +316,9 @@ class Pipeline:
         Notes
         -----
         The writer's templates join the default ones, so a letter they did
-        not calibrate is still recognised; the default calibration is used
-        when the profile has none.
+        not calibrate is still recognised; only templates of letters bound
+        to a gesture are kept. The default calibration is used when the
+        profile has none.
         """
         from .data import load_library
         from .recognition import Recognizer, load_default_templates
@@ -328,7 +330,10 @@ class Pipeline:
         except FileNotFoundError:
             if not templates:
                 raise
-        recognizer = Recognizer(templates)
+        # Only letters that pick a gesture compete, as in `from_sample_data`.
+        bound = set(library.letters)
+        kept = [t for t in templates if t.label in bound] or templates
+        recognizer = Recognizer(kept)
         stages = default_stages(profile.calibration, profile.maps)
         return cls(library, recognizer=recognizer, stages=stages, **options)
 

@@ -16,6 +16,7 @@ from gesturelab.pipeline import (
     Stages,
     default_map_params,
     default_stages,
+    restyled_ink,
 )
 from gesturelab.recognition import Recognizer
 from gesturelab.synthesis import Synthesizer, vertex_weights
@@ -201,3 +202,17 @@ def test_a_calibrated_letter_uses_and_tunes_its_own_range(library, recognizer):
     pipe.tune_range("size", (100.0, 57600.0), letter="w")
     assert pipe.rerun(res).params["size"] < 1.0
     assert pipe.stages.ranges["size"] == (1000.0, 32000.0)  # the pool is untouched
+
+
+def test_restyled_ink_has_the_size_and_duration_asked():
+    ink = Ink.from_points([[(0, 0, 100), (40, 10, 150)], [(10, 30, 300), (20, 20, 400)]])
+    out = restyled_ink(ink, size_px=120.0, duration_s=0.6, pad_size_px=(480.0, 360.0))
+    x0, y0, x1, y1 = out.bbox_px
+    assert max(x1 - x0, y1 - y0) == pytest.approx(120.0)
+    assert ((x0 + x1) / 2, (y0 + y1) / 2) == pytest.approx((240.0, 180.0))
+    assert out.t_ms[0] == 0.0 and out.t_ms[-1] == pytest.approx(600.0)
+    assert out.n_strokes == 2 and out.label is None and out.pad_size_px == (480.0, 360.0)
+    with pytest.raises(ValueError, match="size_px and duration_s must be positive"):
+        restyled_ink(ink, size_px=0.0, duration_s=1.0)
+    with pytest.raises(ValueError, match="all lie at one position"):
+        restyled_ink(Ink.from_points([[(1, 1, 0), (1, 1, 5)]]), size_px=5, duration_s=1)
