@@ -169,7 +169,7 @@ def test_figure_proportions(skeleton):
     assert 0.08 < radius < 0.15
     np.testing.assert_allclose(center, skeleton.offsets_m[j("head_end")] / 2)
     radii = joint_radii_m(skeleton)
-    assert radii[j("chest")] == pytest.approx(by_child[j("chest")])
+    assert radii[j("chest")] == pytest.approx(0.97 * by_child[j("chest")])
     ghost = limb_specs(skeleton, radius_scale=0.8)
     assert ghost[0].radius_m == pytest.approx(0.8 * limb_specs(skeleton)[0].radius_m)
 

@@ -347,11 +347,18 @@ def limb_specs(skeleton: Skeleton, *, radius_scale: float = 1.0) -> list[LimbSpe
     return out
 
 
+#: Joint balls against the thickest limb meeting them: a hair thinner, so
+#: where limbs meet in line the cylinders' surface shows and not two
+#: coinciding surfaces (which flicker); at bends and ends the ball still
+#: closes the gap.
+JOINT_BULGE = 0.97
+
+
 def joint_radii_m(skeleton: Skeleton, *, radius_scale: float = 1.0) -> NDArray[np.float64]:
     """Sphere radius at each joint, shape (J,).
 
-    Each joint's ball is as thick as the thickest limb that meets it, so
-    limbs join like capsules. A head joint (see `head_center_m`) has no ball;
+    Each joint's ball is about as thick (`JOINT_BULGE`) as the thickest limb
+    that meets it, so limbs join like capsules. A head joint (see `head_center_m`) has no ball;
     its head is drawn apart.
     """
     height = figure_height_m(skeleton)
@@ -359,7 +366,7 @@ def joint_radii_m(skeleton: Skeleton, *, radius_scale: float = 1.0) -> NDArray[n
     for spec in limb_specs(skeleton, radius_scale=radius_scale):
         for j in (spec.parent, spec.child):
             if j >= 0:
-                radii[j] = max(radii[j], spec.radius_m)
+                radii[j] = max(radii[j], JOINT_BULGE * spec.radius_m)
     return radii
 
 
@@ -570,11 +577,11 @@ def _shared(three, kind: str):
     if kind not in _SHARED or getattr(_SHARED[kind], "comm", None) is None:
         if kind == "cylinder":
             _SHARED[kind] = three.CylinderBufferGeometry(
-                radiusTop=1.0, radiusBottom=1.0, height=1.0, radialSegments=14
+                radiusTop=1.0, radiusBottom=1.0, height=1.0, radialSegments=24
             )
         else:
             _SHARED[kind] = three.SphereBufferGeometry(
-                radius=1.0, widthSegments=18, heightSegments=12
+                radius=1.0, widthSegments=24, heightSegments=16
             )
     return _SHARED[kind]
 
