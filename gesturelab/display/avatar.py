@@ -685,7 +685,6 @@ class AvatarView:
         self._ghosts: list[_Rig] = []
         self._clip: _Clip | None = None
         self._ghost_clips: list[_Clip] = []
-        self._ghost_key: tuple | None = None
         self._retired: list[_Clip] = []
         self._token = 0
         self._playing = False
@@ -956,13 +955,12 @@ class AvatarView:
         """Make or reuse ghost clips; returns ids of actions to stop."""
         three = self._three
         stop: list[str] = []
-        key = None if prototypes is None else id(prototypes)
-        if key != self._ghost_key:
+        # The same set object (a Gesture's prototypes) keeps its ghost clips.
+        if prototypes is not self.prototypes:
             stop = [c.action.model_id for c in self._ghost_clips]
             self._retired.extend(self._ghost_clips)
             self._ghost_clips = []
             self.prototypes = prototypes
-            self._ghost_key = key
             if prototypes is not None:
                 verts = prototypes.vertices
                 # Overlaid ghosts are drawn thinner, so the result shows where
