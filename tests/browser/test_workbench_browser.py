@@ -71,18 +71,30 @@ def _letter_path_css(page, probe, letter: str, *, size: float) -> list[tuple[flo
     return [(box["x"] + x, box["y"] + y) for x, y in pad_xy[::2]]
 
 
-def _avatar_shots(page, shots_dir, name: str, *, gap_s: float) -> tuple[np.ndarray, np.ndarray]:
+def _avatar_moves(page, shots_dir, name: str, *, gap_s: float = 0.3, tries: int = 10) -> float:
+    """Photograph the avatar's canvas until it differs from the first shot.
+
+    Gestures hold still for a while (a bow's deep phase), so two shots close
+    together may match; the figure must move within ``gap_s * tries``.
+    Returns the largest fraction of pixels that changed.
+    """
     from PIL import Image
 
     canvas = page.locator(".gesturelab-avatar canvas").first
-    a_path, b_path = shots_dir / f"{name}-a.png", shots_dir / f"{name}-b.png"
-    canvas.screenshot(path=str(a_path))
-    time.sleep(gap_s)
-    canvas.screenshot(path=str(b_path))
-    return (
-        np.asarray(Image.open(a_path).convert("RGB"), dtype=np.int16),
-        np.asarray(Image.open(b_path).convert("RGB"), dtype=np.int16),
-    )
+    canvas.scroll_into_view_if_needed()
+    first_path = shots_dir / f"{name}-0.png"
+    canvas.screenshot(path=str(first_path))
+    first = np.asarray(Image.open(first_path).convert("RGB"), dtype=np.int16)
+    best = 0.0
+    for k in range(1, tries + 1):
+        time.sleep(gap_s)
+        path = shots_dir / f"{name}-{k}.png"
+        canvas.screenshot(path=str(path))
+        shot = np.asarray(Image.open(path).convert("RGB"), dtype=np.int16)
+        best = max(best, float(np.mean(np.any(np.abs(shot - first) > 8, axis=-1))))
+        if best > 0.002:
+            break
+    return best
 
 
 def _draw_and_wait(probe, draw) -> dict:
@@ -121,8 +133,7 @@ def test_mouse_letter_reaches_the_kernel_on_the_browser_clock(workbench_page, sh
     assert last["gesture"] == expected_gesture
     assert last["pointer_types"] == ["mouse"]
     page.screenshot(path=str(shots_dir / "workbench-after-mouse.png"), full_page=True)
-    a, b = _avatar_shots(page, shots_dir, "avatar-mouse", gap_s=0.4)
-    changed = np.mean(np.any(np.abs(a - b) > 8, axis=-1))
+    changed = _avatar_moves(page, shots_dir, "avatar-mouse")
     assert changed > 0.002, f"avatar canvas barely changed between shots ({changed:.4%} of pixels)"
     assert not errors, errors
 
@@ -157,8 +168,8 @@ def test_pen_letter_carries_pressure_and_tilt(workbench_page, shots_dir):
         element = page.locator(f".gesturelab-{part}").first
         element.scroll_into_view_if_needed()
         element.screenshot(path=str(shots_dir / f"{part}-after-pen.png"))
-    a, b = _avatar_shots(page, shots_dir, "avatar-pen", gap_s=0.4)
-    assert np.mean(np.any(np.abs(a - b) > 8, axis=-1)) > 0.002
+    changed = _avatar_moves(page, shots_dir, "avatar-pen")
+    assert changed > 0.002, f"avatar canvas barely changed between shots ({changed:.4%} of pixels)"
     # The avatar reported the first frame of each new motion on the page clock.
     lat = _wait_for(
         lambda: probe.eval_json("wb.first_frame_latencies_ms"),
