@@ -62,7 +62,11 @@ def test_wizard_walks_the_prompts_and_saves_a_profile(tmp_path):
     assert rng.low < rng.usual < rng.high  # small < usual < large areas
     speed = prof.calibration.range("speed", letter="w")
     assert speed.low > speed.usual > speed.high  # slow durations are longer
-    # The profile drives a pipeline: its templates recognise the writer.
+    # The profile drives a workbench: its templates recognise the writer.
+    from gesturelab.display.workbench import Workbench
+
+    bench = Workbench.from_profile("tester", profiles_root=tmp_path)
+    assert bench.pipeline.stages.calibration == prof.calibration
     pipe = Pipeline.from_profile(prof)
     res = pipe(Ink.from_points([np.array(letter_rows("w", "large"))[:, :3]]))
     assert res.letter == "w" and res.params["size"] == pytest.approx(1.0)

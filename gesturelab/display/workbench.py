@@ -20,6 +20,7 @@ from __future__ import annotations
 import asyncio
 import html
 import io
+import os
 from collections.abc import Callable
 from typing import Any, Literal
 
@@ -258,6 +259,25 @@ class Workbench(widgets.VBox):
     def from_sample_data(cls, **options: Any) -> Workbench:
         """The workbench on the shipped gesture library and letter templates."""
         return cls(Pipeline.from_sample_data(), **options)
+
+    @classmethod
+    def from_profile(
+        cls, user: str, *, profiles_root: str | os.PathLike | None = None, **options: Any
+    ) -> Workbench:
+        """The workbench with a saved writer's calibration and templates.
+
+        Parameters
+        ----------
+        user : str
+        profiles_root : path, optional
+            Where the wizard saved it; `gesturelab.display.wizard.default_profiles_root`
+            by default.
+        """
+        from ..profile import load_profile
+        from .wizard import default_profiles_root
+
+        root = default_profiles_root() if profiles_root is None else profiles_root
+        return cls(Pipeline.from_profile(load_profile(root, user)), **options)
 
     def _make_plots(self) -> Any:
         return TrajectoryPlots(self.pipeline.library.skeleton)
