@@ -24,7 +24,7 @@ The browser renders WebGL in software (SwiftShader) here, on the same two
 cores as the kernel and the server, so the figures are an upper bound for a
 machine with a GPU.
 
-    .venv/bin/python benchmarks/bench_latency.py [--letters 12] [--no-browser]
+    .venv/bin/python benchmarks/bench_latency.py [--letters 12] [--no-browser] [--no-ghosts]
 """
 
 from __future__ import annotations
@@ -112,7 +112,7 @@ def _wait(pred, timeout_s: float, what: str):
     raise RuntimeError(f"timed out waiting for {what}")
 
 
-def browser_side(n_letters: int) -> None:
+def browser_side(n_letters: int, *, ghosts: bool = True) -> None:
     import harness
     from playwright.sync_api import sync_playwright
 
@@ -129,6 +129,8 @@ def browser_side(n_letters: int) -> None:
             _wait(lambda: probe.eval_json("'wb' in globals() and len(wb.results) >= 2"), 60,
                   "notebook 01")
             harness.wait_kernel_idle(page)
+            if not ghosts:
+                probe.eval_json("setattr(wb.avatar.ghost_box, 'value', False) or 0")
             page.locator(".gesturelab-pad-overlay").scroll_into_view_if_needed()
             cdp = ctx.new_cdp_session(page)
             letters = ["w", "b", "n", "s", "p"]
@@ -175,7 +177,8 @@ def browser_side(n_letters: int) -> None:
         return (f"  {name:<34} {np.median(v):8.1f} {np.percentile(v, 90):8.1f} {max(v):8.1f}"
                 f"   n={len(v)}")
 
-    print(f"browser side: {n_letters} letters (mouse and pen alternately), JupyterLab + chromium")
+    print(f"browser side: {n_letters} letters (mouse and pen alternately), JupyterLab + chromium, "
+          f"prototype ghosts {'shown' if ghosts else 'hidden'}")
     print(f"  {'measure':<34} {'median':>8} {'p90':>8} {'max':>8}  (ms)")
     print(line("pen-up -> avatar first frame", first))
     print(line("pen-up -> pad reply frame", reply))
@@ -202,10 +205,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--letters", type=int, default=12)
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--no-browser", action="store_true")
+    parser.add_argument("--no-ghosts", action="store_true", help="hide the prototype ghosts")
     args = parser.parse_args(argv)
     kernel_side(args.repeats)
     if not args.no_browser:
-        browser_side(args.letters)
+        browser_side(args.letters, ghosts=not args.no_ghosts)
 
 
 if __name__ == "__main__":
