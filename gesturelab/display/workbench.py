@@ -218,7 +218,9 @@ class Workbench(widgets.VBox):
         )
         self.play_button = widgets.Button(description="perform", icon="play")
         self.param_sliders: dict[str, widgets.FloatSlider] = {}
-        self.sliders_box = widgets.HBox()
+        self.sliders_box = widgets.HBox(
+            layout=widgets.Layout(flex_flow="row wrap", max_width=f"{int(pad_size_px[0]) + 12}px")
+        )
         self.status = widgets.HTML("")
         self.select_box = widgets.VBox(
             [
@@ -318,7 +320,7 @@ class Workbench(widgets.VBox):
                 step=0.01,
                 description=a,
                 continuous_update=False,
-                layout=widgets.Layout(width="230px"),
+                layout=widgets.Layout(width="235px"),
             )
             s.observe(self._slider_moved, names="value")
             self.param_sliders[a] = s

@@ -201,3 +201,28 @@ def test_letter_gap_joins_strokes_into_one_ink(workbench_page):
     finally:
         probe.eval_json("setattr(wb.pad, 'letter_gap_ms', 0.0) or 0")
     assert not errors, errors
+
+
+def test_select_then_modulate_from_the_page(workbench_page, shots_dir):
+    page, probe, errors = workbench_page
+    workbench = page.locator(".gesturelab-workbench")
+    workbench.get_by_text("select, then modulate").click()
+    _wait_for(lambda: probe.eval_json("wb.mode") == "select", timeout_s=10, what="select mode")
+    workbench.locator("select").first.select_option(label="n · nod")
+    _wait_for(
+        lambda: probe.eval_json("wb.gesture_choice.value") == "nod",
+        timeout_s=10,
+        what="the dropdown to reach the kernel",
+    )
+    try:
+        path = _letter_path_css(page, probe, "w", size=0.5)
+        state = _draw_and_wait(probe, lambda: harness.draw_with_mouse(page, path))
+        last = state["last"]
+        # The w only modulates the selected nod: nothing is recognised.
+        assert last["gesture"] == "nod" and last["letter"] is None, last
+        assert set(last["params"]) == {"size", "speed", "force"}
+        page.screenshot(path=str(shots_dir / "workbench-select-mode.png"))
+    finally:
+        workbench.get_by_text("letter picks gesture").click()
+    _wait_for(lambda: probe.eval_json("wb.mode") == "letter", timeout_s=10, what="letter mode")
+    assert not errors, errors
