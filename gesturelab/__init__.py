@@ -17,6 +17,7 @@ from .ink import Ink, Stroke
 from .library import Gesture, GestureLibrary
 from .mapping import Expression, direct_map, fit_decorrelated_map
 from .motion import Motion, PrototypeSet, Skeleton, vertices
+from .pipeline import Pipeline, PipelineResult
 from .recognition import Recognition, Recognizer, default_recognizer, load_default_templates
 from .synthesis import Synthesizer, synthesize, vertex_weights
 
@@ -27,6 +28,8 @@ __all__ = [
     "GestureLibrary",
     "Ink",
     "Motion",
+    "Pipeline",
+    "PipelineResult",
     "PrototypeSet",
     "Recognition",
     "Recognizer",
