@@ -23,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from synthetic import prototype_set
 
-from gesturelab import Synthesizer, quat
+from gesturelab import Synthesizer, load_library, quat
 from gesturelab.reference import naive_synthesize_rotations
 
 
@@ -60,6 +60,16 @@ def main(argv: list[str] | None = None) -> None:
             f"{n}  {frames:6d}  {naive * 1e3:8.2f}  {exact * 1e3:8.3f}  {fast * 1e3:7.3f}  "
             f"{naive / exact:13.1f}x  {np.degrees(dev):16.3f}"
         )
+
+    print("\nshipped gestures: fast mode's largest deviation from exact over 50 random parameters")
+    for gesture in load_library():
+        synth = Synthesizer(gesture.prototypes)
+        params = rng.random((50, len(gesture.axes)))
+        dev = max(
+            float(np.max(quat.angle_between(synth(q).rotations, synth(q, method="fast").rotations)))
+            for q in params
+        )
+        print(f"  {gesture.name:6s} axes {gesture.axes}: {np.degrees(dev):.3f} deg")
 
 
 if __name__ == "__main__":

@@ -228,6 +228,16 @@ def test_fast_mode_stays_close_to_exact_on_gesture_like_sets(n_axes):
     assert worst > 1e-6
 
 
+def test_fast_mode_on_the_shipped_gestures_is_within_half_a_degree():
+    from gesturelab import load_library
+
+    for gesture in load_library():
+        synth = Synthesizer(gesture.prototypes)
+        for p in np.random.default_rng(1).random((8, len(gesture.axes))):
+            dev = quat.angle_between(synth(p).rotations, synth(p, method="fast").rotations)
+            assert np.max(dev) < np.radians(0.5), gesture.name
+
+
 def test_fast_mode_is_exact_at_vertices():
     ps = prototype_set(9, 2)
     synth = Synthesizer(ps)
