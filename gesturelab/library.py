@@ -53,9 +53,11 @@ __all__ = [
     "read_gesture",
     "read_library",
     "resample_motion",
+    "retimed",
     "save_gesture",
     "save_library",
     "save_prototype",
+    "scaled_excursion",
 ]
 
 GESTURE_FORMAT = "gesturelab.gesture"
@@ -534,6 +536,60 @@ def resample_motion(motion: Motion, *, frame_time_s: float) -> Motion:
         tr = motion.root_translation_m
         trans = (1 - a[:, None]) * tr[i0] + a[:, None] * tr[i0 + 1]
     return Motion(motion.joint_names, out, ft, trans)
+
+
+def retimed(motion: Motion, *, duration_factor: float) -> Motion:
+    """The same movement performed in `duration_factor` of the time.
+
+    Used to make a speed axis from one recording: ``0.6`` gives a prototype
+    60 % as long, at the same frame time (resampled by `resample_motion`).
+
+    Parameters
+    ----------
+    motion : Motion
+    duration_factor : float
+        New duration over old, > 0.
+
+    Returns
+    -------
+    Motion
+    """
+    k = float(duration_factor)
+    if not np.isfinite(k) or k <= 0:
+        raise ValueError(f"expected a positive duration_factor, got {duration_factor!r}")
+    played = Motion(
+        motion.joint_names, motion.rotations, motion.frame_time_s * k, motion.root_translation_m
+    )
+    return resample_motion(played, frame_time_s=motion.frame_time_s)
+
+
+def scaled_excursion(motion: Motion, *, factor: float) -> Motion:
+    """Each joint's rotation away from the first frame, scaled by `factor`.
+
+    Every frame is slerped from the first frame towards itself by `factor`
+    (root translation scaled the same way), so ``0.5`` makes a smaller
+    performance of the same movement from the same start pose: one way to
+    make a size axis from one recording.
+
+    Parameters
+    ----------
+    motion : Motion
+    factor : float
+        In [0, 1] shrinks; above 1 extrapolates along the same paths.
+
+    Returns
+    -------
+    Motion
+    """
+    f = float(factor)
+    if not np.isfinite(f) or f < 0:
+        raise ValueError(f"expected a non-negative factor, got {factor!r}")
+    rot = quat.slerp(motion.rotations[:1], motion.rotations, f)
+    trans = None
+    if motion.root_translation_m is not None:
+        tr = motion.root_translation_m
+        trans = tr[:1] + f * (tr - tr[:1])
+    return Motion(motion.joint_names, rot, motion.frame_time_s, trans)
 
 
 # -- reading -----------------------------------------------------------------

@@ -388,3 +388,33 @@ def test_resample_motion_keeps_shared_instants_and_duration():
     assert quat.angle_between(same.rotations, m30.rotations).max() < 1e-9
     with pytest.raises(ValueError, match="positive frame_time_s"):
         resample_motion(m30, frame_time_s=0)
+
+
+def test_retimed_keeps_the_path_in_a_shorter_time():
+    from gesturelab.library import retimed
+
+    wave = load_gesture("wave").prototypes[(1, 0, 1)]
+    quick = retimed(wave, duration_factor=0.6)
+    assert quick.frame_time_s == wave.frame_time_s
+    assert quick.duration_s == pytest.approx(0.6 * wave.duration_s, abs=wave.frame_time_s)
+    assert np.max(quat.angle_between(quick.rotations[0], wave.rotations[0])) < 1e-9
+    # The new duration is rounded to whole frames, so the last frame may stop
+    # a fraction of a frame short of the original end: close, not equal.
+    assert np.max(quat.angle_between(quick.rotations[-1], wave.rotations[-1])) < 0.01
+    with pytest.raises(ValueError, match="positive duration_factor, got 0"):
+        retimed(wave, duration_factor=0)
+
+
+def test_scaled_excursion_shrinks_every_rotation_from_the_start_pose():
+    from gesturelab.library import scaled_excursion
+
+    wave = load_gesture("wave").prototypes[(1, 0, 1)]
+    away = quat.angle_between(wave.rotations[:1], wave.rotations)
+    half = scaled_excursion(wave, factor=0.5)
+    np.testing.assert_allclose(
+        quat.angle_between(half.rotations[:1], half.rotations), 0.5 * away, atol=1e-9
+    )
+    same = scaled_excursion(wave, factor=1.0)
+    assert np.max(quat.angle_between(same.rotations, wave.rotations)) < 1e-9
+    with pytest.raises(ValueError, match="non-negative factor, got -1"):
+        scaled_excursion(wave, factor=-1)
