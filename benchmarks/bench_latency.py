@@ -25,6 +25,7 @@ cores as the kernel and the server, so the figures are an upper bound for a
 machine with a GPU.
 
     .venv/bin/python benchmarks/bench_latency.py [--letters 12] [--no-browser] [--no-ghosts]
+        [--stock-server]
 """
 
 from __future__ import annotations
@@ -112,13 +113,13 @@ def _wait(pred, timeout_s: float, what: str):
     raise RuntimeError(f"timed out waiting for {what}")
 
 
-def browser_side(n_letters: int, *, ghosts: bool = True) -> None:
+def browser_side(n_letters: int, *, ghosts: bool = True, nodelay: bool = True) -> None:
     import harness
     from playwright.sync_api import sync_playwright
 
     work = Path(tempfile.mkdtemp(prefix="gesturelab-bench-"))
     nb = ROOT / "notebooks" / "01_workbench.ipynb"
-    with harness.running_lab(work, notebooks=[nb]) as lab, sync_playwright() as pw:
+    with harness.running_lab(work, notebooks=[nb], nodelay=nodelay) as lab, sync_playwright() as pw:
         ctx = harness.launch_chromium(pw, work / "profile")
         try:
             page = ctx.pages[0] if ctx.pages else ctx.new_page()
@@ -178,7 +179,8 @@ def browser_side(n_letters: int, *, ghosts: bool = True) -> None:
                 f"   n={len(v)}")
 
     print(f"browser side: {n_letters} letters (mouse and pen alternately), JupyterLab + chromium, "
-          f"prototype ghosts {'shown' if ghosts else 'hidden'}")
+          f"prototype ghosts {'shown' if ghosts else 'hidden'}, "
+          f"{'no-delay' if nodelay else 'stock'} kernel websockets")
     print(f"  {'measure':<34} {'median':>8} {'p90':>8} {'max':>8}  (ms)")
     print(line("pen-up -> avatar first frame", first))
     print(line("pen-up -> pad reply frame", reply))
@@ -206,10 +208,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--no-browser", action="store_true")
     parser.add_argument("--no-ghosts", action="store_true", help="hide the prototype ghosts")
+    parser.add_argument(
+        "--stock-server",
+        action="store_true",
+        help="jupyter_server's own kernel websockets (Nagle's algorithm on), not "
+        "gesturelab.display.server's",
+    )
     args = parser.parse_args(argv)
     kernel_side(args.repeats)
     if not args.no_browser:
-        browser_side(args.letters, ghosts=not args.no_ghosts)
+        browser_side(args.letters, ghosts=not args.no_ghosts, nodelay=not args.stock_server)
 
 
 if __name__ == "__main__":

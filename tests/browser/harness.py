@@ -80,9 +80,18 @@ class Lab:
 
 @contextmanager
 def running_lab(
-    workdir: Path, *, notebooks: Sequence[Path] = (), timeout_s: float = 60.0
+    workdir: Path,
+    *,
+    notebooks: Sequence[Path] = (),
+    timeout_s: float = 60.0,
+    nodelay: bool = True,
 ) -> Iterator[Lab]:
-    """Start ``jupyter lab`` on 127.0.0.1, serving copies of `notebooks` in `workdir`."""
+    """Start ``jupyter lab`` on 127.0.0.1, serving copies of `notebooks` in `workdir`.
+
+    With `nodelay` (as ``./dev workbench`` runs it) the kernel websockets
+    send each message at once (`gesturelab.display.server`); without it,
+    jupyter_server's stock connection, which Nagle's algorithm delays.
+    """
     root = workdir / "lab"
     runtime = workdir / "runtime"
     root.mkdir(parents=True, exist_ok=True)
@@ -105,6 +114,10 @@ def running_lab(
         "--LabApp.news_url=None",
         "--LabApp.check_for_updates_class=jupyterlab.NeverCheckForUpdate",
     ]
+    if nodelay:
+        from gesturelab.display.server import SERVER_OPTION
+
+        cmd.append(SERVER_OPTION)
     if os.geteuid() == 0:
         cmd.append("--allow-root")
     env = dict(os.environ)
