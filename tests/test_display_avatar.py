@@ -119,6 +119,11 @@ def test_joints_held_at_rest_get_no_track(skeleton):
     assert arr.track_names == tuple(f"{names[j]}.quaternion" for j in arr.joints)
     full = clip_arrays(skeleton, still, skip_rest_joints=False)
     assert full.joints == tuple(range(skeleton.n_joints))
+    # A joint named in keep_joints keeps its track, at rest or not.
+    kept = clip_arrays(skeleton, still, keep_joints=[skeleton.joint_names[5]])
+    assert kept.joints == tuple(j for j in range(skeleton.n_joints) if j not in (0, 7))
+    np.testing.assert_allclose(kept.values[kept.joints.index(5)].reshape(12, 4),
+                               np.tile(quat.identity(()), (12, 1)))
 
 
 def test_clip_arrays_reject_unknown_joints_and_wrong_types(skeleton):
@@ -274,21 +279,43 @@ def test_show_motion_builds_a_clip_of_quaternion_tracks(view, skeleton, library)
     assert view.ghost_box.disabled  # no prototypes to show
 
 
-def test_swapping_motions_repeatedly_retires_old_clips(view, library):
-    synth = Synthesizer(library["wave"].prototypes)
+def test_swapping_motions_reuses_the_clip_of_the_same_joints(view, skeleton, library):
+    from ipywidgets.widgets.widget import _instances
+
+    protos = library["wave"].prototypes
+    synth = Synthesizer(protos)
     sent = _Sent(view)
-    actions, ids = [], []
-    for k in range(6):
-        view.show_motion(synth([k / 5, 0.5, 0.5]))
-        actions.append(view.action)
-        ids.append(view.action.model_id)
-        if k:
-            assert sent.last("run")["stop"] == [ids[k - 1]]
-        assert view.clip.duration == pytest.approx(view.motion.duration_s)
-    assert len(set(ids)) == 6
-    # Clips two or more generations old are closed; the previous one waits.
-    assert all(a.comm is None for a in actions[:-2])
-    assert actions[-2].comm is not None and actions[-1].comm is not None
+    view.show_motion(synth([0.0, 0.5, 0.5]), protos)
+    action, clip, tracks = view.action, view.clip, list(view.clip.tracks)
+    n_widgets = len(_instances)
+    for k in range(1, 6):
+        motion = synth([k / 5, 0.2 * k, 0.5])
+        view.show_motion(motion, protos)
+        # Same action, clip and tracks, no new widget: only their data changes.
+        assert view.action is action and view.clip is clip
+        assert list(view.clip.tracks) == tracks
+        arr = clip_arrays(skeleton, motion, keep_joints=[t.name.split(".")[0] for t in tracks])
+        assert [t.name for t in view.clip.tracks] == list(arr.track_names)
+        for track, vals in zip(view.clip.tracks, arr.values, strict=True):
+            np.testing.assert_array_equal(track.times, arr.times_s)
+            np.testing.assert_array_equal(track.values, vals)
+        assert view.clip.duration == pytest.approx(motion.duration_s)
+        run = sent.last("run")
+        assert run["actions"][0] == action.model_id and run["stop"] == []
+    assert len(_instances) == n_widgets
+    # A motion on other joints gets its own clip; the wave's is stopped, kept
+    # for the next wave, and closed with the view.
+    nod = library["nod"].prototypes
+    ghosts = [a.model_id for a in view.ghost_actions]
+    view.show_motion(Synthesizer(nod)(_mid(nod)), nod)
+    assert view.action is not action
+    assert sent.last("run")["stop"] == [action.model_id, *ghosts]
+    n_widgets = len(_instances)
+    view.show_motion(synth([0.5, 0.5, 0.5]), protos)
+    assert view.action is action and [a.model_id for a in view.ghost_actions] == ghosts
+    assert len(_instances) == n_widgets  # back to the wave: nothing new
+    view.close()
+    assert action.comm is None and all(t.comm is None for t in tracks)
 
 
 def test_ghosts_play_in_phase_and_are_reused_for_the_same_set(view, library):

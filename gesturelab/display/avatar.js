@@ -47,6 +47,24 @@ function halt(action) {
   action.obj.paused = true;
 }
 
+// The kernel reuses a clip for the next motion that animates the same
+// joints, sending only new keyframes for its tracks; pythreejs puts the new
+// arrays on each three.js track, but an action samples its tracks through
+// interpolants made when it was created, which still hold the old arrays.
+// Point them at the tracks' current arrays (a no-op for a fresh action).
+function refresh(action) {
+  const obj = action.obj;
+  const tracks = obj.getClip().tracks;
+  obj._interpolants.forEach((interp, i) => {
+    const track = tracks[i];
+    if (interp.parameterPositions !== track.times || interp.sampleValues !== track.values) {
+      interp.parameterPositions = track.times;
+      interp.sampleValues = track.values;
+      interp._cachedIndex = 0;
+    }
+  });
+}
+
 function rerender(actions) {
   const seen = new Set();
   for (const a of actions) {
@@ -100,6 +118,7 @@ async function run(model, msg) {
   msg.ready_ms = performance.now();
   live.forEach((a, k) => {
     halt(a);
+    refresh(a);
     watchFinish(model, a, k === 0);
     a.obj.reset();
     a.obj.time = msg.time_s * a.obj.timeScale;
@@ -123,6 +142,7 @@ async function seek(model, msg) {
   const actions = (await Promise.all(msg.actions.map((id) => actionModel(model, id, { patient: true })))).filter(Boolean);
   for (const a of actions) {
     halt(a);
+    refresh(a);
     a.obj.enabled = true;
     a.obj.time = Math.min(msg.time_s * a.obj.timeScale, a.obj.getClip().duration);
     a.obj.play(); // three.js play() only activates it; it stays paused

@@ -23,7 +23,7 @@ current state.
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -145,7 +145,12 @@ REST_TOLERANCE_RAD = 1e-6
 
 
 def clip_arrays(
-    skeleton: Skeleton, motion: Motion, *, name: str = "motion", skip_rest_joints: bool = True
+    skeleton: Skeleton,
+    motion: Motion,
+    *,
+    name: str = "motion",
+    skip_rest_joints: bool = True,
+    keep_joints: Collection[str] = (),
 ) -> ClipArrays:
     """The keyframe arrays of a motion on a skeleton.
 
@@ -163,6 +168,10 @@ def clip_arrays(
         `REST_TOLERANCE_RAD`) in every frame: a bone no track animates is at
         rest anyway, and every track is one more widget to send per clip
         (the shipped gestures hold 6 to 10 of their 16 joints at rest).
+    keep_joints : collection of str
+        Motion joints that keep their track even when at rest, so that every
+        motion of one gesture has the same tracks (`AvatarView` then reuses
+        the clip's widgets).
 
     Returns
     -------
@@ -180,7 +189,8 @@ def clip_arrays(
     keep = list(range(len(joints)))
     if skip_rest_joints:
         moved = quat.angle_between(quat.identity(()), rot).max(axis=0) > REST_TOLERANCE_RAD
-        keep = [k for k in keep if moved[k]]
+        kept = set(keep_joints)
+        keep = [k for k in keep if moved[k] or motion.joint_names[k] in kept]
     rot32 = rot.astype(np.float32)
     names = [f"{bones[joints[k]]}.quaternion" for k in keep]
     values = [_readonly(np.ascontiguousarray(rot32[:, k, :]).reshape(-1)) for k in keep]
@@ -609,6 +619,26 @@ class _Clip:
             clampWhenFinished=True,
         )
 
+    def update(self, arrays: ClipArrays) -> None:
+        """Put new keyframes on the same tracks (same track names, any length).
+
+        One state message per track and one for the clip, instead of a new
+        widget per track, clip and action; the conductor points the
+        action's interpolants at the new arrays before it plays.
+        """
+        if arrays.track_names != self.arrays.track_names:
+            raise ValueError(
+                f"clip update: expected tracks {self.arrays.track_names}, got {arrays.track_names}"
+            )
+        for track, vals in zip(self.tracks, arrays.values, strict=True):
+            with track.hold_sync():
+                track.times = arrays.times_s
+                track.values = vals
+        with self.clip.hold_sync():
+            self.clip.name = arrays.name
+            self.clip.duration = arrays.duration_s
+        self.arrays = arrays
+
     def widgets(self) -> list:
         return [self.action, self.clip, *self.tracks]
 
@@ -684,8 +714,13 @@ class AvatarView:
         ]
         self._ghosts: list[_Rig] = []
         self._clip: _Clip | None = None
+        #: Result clips by their track names: a motion that animates the same
+        #: joints as an earlier one reuses its clip, tracks and action.
+        self._result_clips: dict[tuple[str, ...], _Clip] = {}
         self._ghost_clips: list[_Clip] = []
-        self._retired: list[_Clip] = []
+        #: Ghost clips of every prototype set shown, by the set's identity.
+        self._ghost_sets: dict[int, tuple[PrototypeSet, list[_Clip]]] = {}
+        self._moving_by_set: dict[int, tuple[PrototypeSet, frozenset[str]]] = {}
         self._token = 0
         self._playing = False
         self._quiet = False
@@ -799,23 +834,28 @@ class AvatarView:
         autoplay : bool
             Start playing from the beginning; otherwise show the first frame.
         """
-        arrays = clip_arrays(self.skeleton, motion, name=name)
+        keep: Collection[str] = ()
         if prototypes is not None:
             if not isinstance(prototypes, PrototypeSet):
                 raise TypeError(
                     f"expected prototypes as a PrototypeSet, got {type(prototypes).__name__}"
                 )
             _joint_map(self.skeleton, prototypes[prototypes.vertices[0]])
+            # Joints that move in any prototype keep a track in every result,
+            # so each result of the gesture reuses one clip's widgets.
+            keep = self._moving_joints(prototypes)
+        arrays = clip_arrays(self.skeleton, motion, name=name, keep_joints=keep)
         three = self._three
-        old = [self._clip] if self._clip is not None else []
-        # Close what was retired a call ago: its stop message has reached the
-        # browser by now, so closing cannot race with it.
-        for c in self._retired:
-            c.close()
-        self._retired = list(old)
-        self._clip = _Clip(three, arrays, self.result, loop=self.loop_box.value)
+        old = self._clip
+        clip = self._result_clips.get(arrays.track_names)
+        if clip is None:
+            clip = _Clip(three, arrays, self.result, loop=self.loop_box.value)
+            self._result_clips[arrays.track_names] = clip
+        else:
+            clip.update(arrays)
+        self._clip = clip
         self.motion = motion
-        stop_ids = [c.action.model_id for c in old]
+        stop_ids = [old.action.model_id] if old is not None and old is not clip else []
         stop_ids += self._set_prototypes(prototypes)
         self._update_framing()
         duration = max(arrays.duration_s, 1e-3)
@@ -927,7 +967,7 @@ class AvatarView:
 
     def close(self) -> None:
         """Close every widget of the view (the shared unit geometries stay)."""
-        for c in [*self._retired, *self._ghost_clips, *([self._clip] if self._clip else [])]:
+        for c in self._all_clips():
             c.close()
         shared = {id(g) for g in _SHARED.values()}
         seen: set[int] = set()
@@ -951,17 +991,43 @@ class AvatarView:
 
     # -- internals -------------------------------------------------------------
 
+    def _moving_joints(self, prototypes: PrototypeSet) -> frozenset[str]:
+        key = id(prototypes)
+        got = self._moving_by_set.get(key)
+        if got is None or got[0] is not prototypes:
+            moving: set[str] = set()
+            for v in prototypes.vertices:
+                m = prototypes[v]
+                turn = quat.angle_between(quat.identity(()), m.rotations).max(axis=0)
+                moving.update(n for n, a in zip(m.joint_names, turn, strict=True)
+                              if a > REST_TOLERANCE_RAD)
+            got = (prototypes, frozenset(moving))
+            self._moving_by_set[key] = got
+        return got[1]
+
+    def _all_clips(self) -> list[_Clip]:
+        """Every clip the view made: result clips, then each set's ghost clips."""
+        out = list(self._result_clips.values())
+        for _set, clips in self._ghost_sets.values():
+            out.extend(clips)
+        return out
+
     def _set_prototypes(self, prototypes: PrototypeSet | None) -> list[str]:
         """Make or reuse ghost clips; returns ids of actions to stop."""
         three = self._three
         stop: list[str] = []
-        # The same set object (a Gesture's prototypes) keeps its ghost clips.
+        # A set object shown before (a Gesture's prototypes) keeps its ghost
+        # clips: switching gestures makes no widget after the first time.
         if prototypes is not self.prototypes:
             stop = [c.action.model_id for c in self._ghost_clips]
-            self._retired.extend(self._ghost_clips)
             self._ghost_clips = []
             self.prototypes = prototypes
-            if prototypes is not None:
+            cached = None if prototypes is None else self._ghost_sets.get(id(prototypes))
+            if cached is not None and cached[0] is prototypes:
+                self._ghost_clips = cached[1]
+                self._place_ghosts()
+                self.legend.value = _legend_html(prototypes)
+            elif prototypes is not None:
                 verts = prototypes.vertices
                 # Overlaid ghosts are drawn thinner, so the result shows where
                 # they coincide with it.
@@ -977,6 +1043,7 @@ class AvatarView:
                     self._ghost_clips.append(
                         _Clip(three, arr, self._ghosts[k], loop=self.loop_box.value)
                     )
+                self._ghost_sets[id(prototypes)] = (prototypes, self._ghost_clips)
                 self._place_ghosts()
                 self.legend.value = _legend_html(prototypes)
             else:
@@ -1068,9 +1135,8 @@ class AvatarView:
 
     def _on_loop(self, change) -> None:
         mode = "LoopRepeat" if change["new"] else "LoopOnce"
-        for c in [self._clip, *self._ghost_clips]:
-            if c is not None:
-                c.action.loop = mode
+        for c in self._all_clips():
+            c.action.loop = mode
 
     def _on_scrub(self, change) -> None:
         if self._quiet:
