@@ -152,3 +152,38 @@ def test_plots_follow_the_joints_that_move(library):
     # A wave is an arm gesture, a nod a head gesture.
     assert all("right" in j for j in moving_joints(library["wave"].prototypes))
     assert set(moving_joints(library["nod"].prototypes)) & {"neck", "head"}
+
+
+def test_panel_and_plots_wait_for_the_avatars_first_frame(wb, monkeypatch):
+    import asyncio
+
+    from gesturelab.display import workbench as wbmod
+
+    seen = []
+    wb.on_result(seen.append)
+    monkeypatch.setattr(wbmod, "DETAILS_FALLBACK_S", 0.2)
+
+    async def scenario():
+        write(wb, zigzag_rows())
+        first = wb.last_result
+        await asyncio.sleep(0.02)
+        assert wb.panel.last_result is None, "the panel must wait for the first frame"
+        assert seen == []
+        # The browser reports the first frame of this motion: details follow.
+        wb.avatar._on_frontend_msg(
+            None, {"type": "first_frame", "token": wb.avatar._token, "frame_ms": 5.0}, []
+        )
+        await asyncio.sleep(0.02)
+        assert wb.panel.last_result is first and seen == [first]
+        # Two letters, no report: the first is superseded (callbacks only),
+        # the second is drawn after the fallback delay.
+        write(wb, zigzag_rows(scale=60.0))
+        superseded = wb.last_result
+        write(wb, arch_rows())
+        assert seen == [first, superseded]
+        assert wb.panel.last_result is first
+        await asyncio.sleep(0.3)
+        assert wb.panel.last_result is wb.last_result and seen[-1] is wb.last_result
+        assert wb.last_result.gesture == "nod"
+
+    asyncio.run(scenario())

@@ -135,6 +135,18 @@ def _later(fn: Callable[[], None]) -> None:
     loop.call_soon(fn)
 
 
+#: Seconds to wait for the avatar's first-frame report before the panel and
+#: plots are drawn anyway (no page connected, or a page that never draws).
+DETAILS_FALLBACK_S = 1.0
+
+
+def _running_loop() -> asyncio.AbstractEventLoop | None:
+    try:
+        return asyncio.get_running_loop()
+    except RuntimeError:
+        return None
+
+
 def _make_avatar(pipeline: Pipeline) -> Any:
     from .avatar import AvatarView
 
@@ -197,6 +209,9 @@ class Workbench(widgets.VBox):
             self.avatar.on_first_frame(self._first_frame)
         self.errors: list[str] = []
         self._result_callbacks: list[Callable[[PipelineResult], None]] = []
+        #: The panel and plots of the newest result, waiting for its first
+        #: frame: ``(show count, result, draw)``.
+        self._pending_details: tuple[int, PipelineResult, Callable[[], None]] | None = None
 
         gestures = [(f"{g.letter} · {g.name}", g.name) for g in pipeline.library]
         self.mode_buttons = widgets.ToggleButtons(
@@ -401,11 +416,14 @@ class Workbench(widgets.VBox):
     def show(self, result: PipelineResult) -> None:
         """Send a result to the avatar, then the panel and the plots.
 
-        The avatar's messages go first; the panel, status and plots are
-        updated just after the pad has answered the browser (in the same
-        kernel turn when no event loop runs, as in tests), so the new
-        gesture's first frame does not wait behind thirty small widget
-        updates.
+        The avatar's messages go first. The panel, status and plots (tens of
+        widget messages and about a second of matplotlib on a busy machine)
+        wait until the avatar reports the new gesture's first frame, so they
+        share neither the transport nor the processor with it; if no report
+        comes within `DETAILS_FALLBACK_S` (no page), they are drawn anyway.
+        Without an event loop (tests) they are drawn at once. A newer result
+        replaces details still waiting: only its panel and plots are drawn
+        (the result callbacks still see every result).
         """
         self.results.append(result)
         gesture = None
@@ -416,7 +434,33 @@ class Workbench(widgets.VBox):
                 self.pad.last_up_ms if result.ink is not None else None
             )
             self.avatar.show_motion(result.motion, prototypes=gesture.prototypes, name=gesture.name)
-        _later(lambda: self._show_details(result, gesture))
+        self._flush_superseded()
+
+        def draw() -> None:
+            self._show_details(result, gesture)
+
+        loop = _running_loop()
+        if gesture is None or loop is None or not hasattr(self.avatar, "on_first_frame"):
+            _later(draw)
+            return
+        token = self._n_shows
+        self._pending_details = (token, result, draw)
+        loop.call_later(DETAILS_FALLBACK_S, lambda: self._run_details(token))
+
+    def _flush_superseded(self) -> None:
+        """A result whose details still wait is superseded: tell its callbacks only."""
+        if self._pending_details is None:
+            return
+        _token, superseded, _draw = self._pending_details
+        self._pending_details = None
+        for cb in list(self._result_callbacks):
+            cb(superseded)
+
+    def _run_details(self, token: int) -> None:
+        if self._pending_details is not None and self._pending_details[0] == token:
+            _token, _result, draw = self._pending_details
+            self._pending_details = None
+            draw()
 
     def _show_details(self, result: PipelineResult, gesture: Any) -> None:
         self.panel.show(result)
@@ -442,7 +486,10 @@ class Workbench(widgets.VBox):
             self.avatar.pause()
 
     def _first_frame(self, report: dict) -> None:
-        up_ms = self._up_ms_by_show.pop(int(report.get("token", -1)), None)
+        token = int(report.get("token", -1))
+        # The avatar has drawn the new gesture: now the panel and the plots.
+        _later(lambda: self._run_details(token))
+        up_ms = self._up_ms_by_show.pop(token, None)
         if up_ms is not None and "frame_ms" in report:
             self.first_frame_latencies_ms.append(
                 (str(report.get("name", "")), float(report["frame_ms"]) - up_ms)
