@@ -762,7 +762,7 @@ class AvatarView:
             controls=[self.controls],
             width=width_px,
             height=height_px,
-            antialias=True,
+            antialias=False,
         )
         self.conductor = _make_conductor(anywidget, traitlets)
         self.conductor.on_msg(self._on_frontend_msg)
