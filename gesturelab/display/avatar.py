@@ -721,6 +721,7 @@ class AvatarView:
         #: Ghost clips of every prototype set shown, by the set's identity.
         self._ghost_sets: dict[int, tuple[PrototypeSet, list[_Clip]]] = {}
         self._moving_by_set: dict[int, tuple[PrototypeSet, frozenset[str]]] = {}
+        self._spacing_by_set: dict[int, tuple[PrototypeSet, float]] = {}
         self._token = 0
         self._playing = False
         self._quiet = False
@@ -1059,8 +1060,14 @@ class AvatarView:
     def _place_ghosts(self) -> None:
         n = len(self._ghost_clips)
         step = self._width_m
-        if self.prototypes is not None:
-            step = row_spacing_m(self.skeleton, self.prototypes)
+        if self.prototypes is not None and self._ghost_layout == "beside":
+            # Poses of every prototype frame: computed once per set (it costs
+            # more than the rest of a new letter together).
+            got = self._spacing_by_set.get(id(self.prototypes))
+            if got is None or got[0] is not self.prototypes:
+                got = (self.prototypes, row_spacing_m(self.skeleton, self.prototypes))
+                self._spacing_by_set[id(self.prototypes)] = got
+            step = got[1]
         for k, rig in enumerate(self._ghosts):
             if self._ghost_layout == "beside" and k < n:
                 rig.place(((k + 1) * step, 0.0, 0.0))
