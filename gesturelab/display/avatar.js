@@ -40,6 +40,20 @@ function sceneModel(action) {
   return obj.type === "Scene" ? obj.ipymodel : null;
 }
 
+// What pythreejs' play() does (activate the action, start its clock, drive
+// its mixer from the scene's afterRender event), without its state echo:
+// play() sends the root's, the mixer's and the action's whole state back to
+// the kernel, three messages per figure that the kernel answers with status
+// messages of its own, all queued in front of the next letter.
+function start(action) {
+  action.obj.play();
+  action.timer.start();
+  action.obj.paused = false;
+  const scene = sceneModel(action);
+  if (scene) action.listenTo(scene, "afterRender", action.animateFrame.bind(action));
+  action.animateFrame();
+}
+
 // Stop an action's render loop without the state echo of pythreejs' pause().
 function halt(action) {
   action.stopListening(null, "afterRender");
@@ -124,9 +138,7 @@ async function run(model, msg) {
     a.obj.time = msg.time_s * a.obj.timeScale;
   });
   reportFirstFrame(model, live, msg);
-  // pythreejs' play(): activates the action, starts its clock and drives its
-  // mixer from the scene's afterRender event.
-  for (const a of live) a.play();
+  for (const a of live) start(a);
 }
 
 async function pause(model, msg) {

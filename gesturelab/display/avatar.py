@@ -859,6 +859,16 @@ class AvatarView:
         stop_ids = [old.action.model_id] if old is not None and old is not clip else []
         stop_ids += self._set_prototypes(prototypes)
         self._update_framing()
+        self._token += 1
+        # The browser needs the clip, the ghosts' rates and the framing for
+        # the first frame; the command goes next, the controls after it.
+        if autoplay:
+            self._playing = True
+            self._send_run(time_s=0.0, stop=stop_ids)
+        else:
+            self._playing = False
+            self._send({"type": "stop", "actions": stop_ids})
+            self._send_seek(0.0)
         duration = max(arrays.duration_s, 1e-3)
         self._quiet = True
         try:
@@ -870,19 +880,11 @@ class AvatarView:
                 self.time_slider.step = max(motion.frame_time_s, duration / 500)
         finally:
             self._quiet = False
-        self._token += 1
         self.info.value = f"<b>{name}</b>: {motion.n_frames} frames, {motion.duration_s:.2f} s" + (
             f"; prototypes of <b>{prototypes.name}</b> ({', '.join(prototypes.axes)})"
             if prototypes is not None
             else ""
         )
-        if autoplay:
-            self._playing = True
-            self._send_run(time_s=0.0, stop=stop_ids)
-        else:
-            self._playing = False
-            self._send({"type": "stop", "actions": stop_ids})
-            self._send_seek(0.0)
         self._sync_button()
 
     def play(self) -> None:
