@@ -159,7 +159,12 @@ def browser_side(n_letters: int, *, ghosts: bool = True, nodelay: bool = True) -
             arrive = [e["received_ms"] - e["up_ms"] for e in log]
             to_frame = [e["frame_ms"] - e["received_ms"] for e in log]
             state = probe.eval_json("wb.state()")
-            first = [ms for _name, ms in state["pad"]["first_frame_latencies_ms"]]
+            first_named = state["pad"]["first_frame_latencies_ms"]
+            first = [ms for _name, ms in first_named]
+            # Letters of a gesture already written in this run: its ghost
+            # clips exist, so no widget is made (the first of each makes them).
+            repeat = [ms for k, (name, ms) in enumerate(first_named)
+                      if name in {n for n, _ms in first_named[:k]}]
             reply = [ms for _seq, ms in state["pad"]["latencies_ms"]]
             kernel = [1e3 * s for s in state["pad"]["callback_times_s"]]
             # Baseline: the same pad with the workbench unhooked (echo only).
@@ -183,6 +188,7 @@ def browser_side(n_letters: int, *, ghosts: bool = True, nodelay: bool = True) -
           f"{'no-delay' if nodelay else 'stock'} kernel websockets")
     print(f"  {'measure':<34} {'median':>8} {'p90':>8} {'max':>8}  (ms)")
     print(line("pen-up -> avatar first frame", first))
+    print(line("  gestures written before in the run", repeat))
     print(line("pen-up -> pad reply frame", reply))
     print(line("  of which: pen-up -> reply arrives", arrive))
     print(line("  of which: reply -> next frame", to_frame))
