@@ -88,21 +88,6 @@ def kernel_side(repeats: int) -> None:
           f"{total / synth_ms:.2f}")
 
 
-def _letter_path(page, probe, letter: str, *, size: float):
-    xy = np.array(
-        probe.eval_json(
-            f"next(t for t in wb.pipeline.recognizer.templates if t.label == {letter!r})"
-            ".strokes[0].xy_px.tolist()"
-        )
-    )
-    pad_w, pad_h = probe.eval_json("[wb.pad.width_px, wb.pad.height_px]")
-    lo, hi = xy.min(axis=0), xy.max(axis=0)
-    scale = size * min(pad_w / (hi - lo)[0], pad_h / (hi - lo)[1])
-    pad_xy = (xy - (lo + hi) / 2) * scale + np.array([pad_w / 2, pad_h / 2])
-    box = page.locator(".gesturelab-pad-overlay").bounding_box()
-    return [(box["x"] + x, box["y"] + y) for x, y in pad_xy[::2]]
-
-
 def _wait(pred, timeout_s: float, what: str):
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -137,7 +122,7 @@ def browser_side(n_letters: int, *, ghosts: bool = True, nodelay: bool = True) -
             letters = ["w", "b", "n", "s", "p"]
 
             def write(k: int) -> None:
-                path = _letter_path(page, probe, letters[k % len(letters)], size=0.6)
+                path = harness.letter_path_css(page, probe, letters[k % len(letters)], size=0.6)
                 # Paced like a hand: one sample every PACE_S.
                 if k % 2:
                     harness.draw_with_pen(

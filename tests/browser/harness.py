@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_FLAGS = (
     "--headless",
@@ -247,6 +249,25 @@ class KernelProbe:
 
     def close(self) -> None:
         self.client.stop_channels()
+
+
+def letter_path_css(page, probe, letter: str, *, size: float) -> list[tuple[float, float]]:
+    """Points of a shipped template of `letter`, placed on the pad in page CSS pixels."""
+    xy = np.array(
+        probe.eval_json(
+            f"next(t for t in wb.pipeline.recognizer.templates if t.label == {letter!r})"
+            ".strokes[0].xy_px.tolist()"
+        )
+    )
+    pad_w, pad_h = probe.eval_json("[wb.pad.width_px, wb.pad.height_px]")
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    scale = size * min(pad_w / (hi - lo)[0], pad_h / (hi - lo)[1])
+    pad_xy = (xy - (lo + hi) / 2) * scale + np.array([pad_w / 2, pad_h / 2])
+    overlay = page.locator(".gesturelab-pad-overlay")
+    overlay.scroll_into_view_if_needed()
+    box = overlay.bounding_box()
+    # Every other point: a pen sends fewer samples than the template has.
+    return [(box["x"] + x, box["y"] + y) for x, y in pad_xy[::2]]
 
 
 def _paced(items: Sequence, interval_s: float):

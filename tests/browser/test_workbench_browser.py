@@ -52,25 +52,6 @@ def workbench_page(lab, browser_context):
     probe.close()
 
 
-def _letter_path_css(page, probe, letter: str, *, size: float) -> list[tuple[float, float]]:
-    """Points of a shipped template of `letter`, placed on the pad in page CSS pixels."""
-    xy = np.array(
-        probe.eval_json(
-            f"next(t for t in wb.pipeline.recognizer.templates if t.label == {letter!r})"
-            ".strokes[0].xy_px.tolist()"
-        )
-    )
-    pad_w, pad_h = probe.eval_json("[wb.pad.width_px, wb.pad.height_px]")
-    lo, hi = xy.min(axis=0), xy.max(axis=0)
-    scale = size * min(pad_w / (hi - lo)[0], pad_h / (hi - lo)[1])
-    pad_xy = (xy - (lo + hi) / 2) * scale + np.array([pad_w / 2, pad_h / 2])
-    overlay = page.locator(".gesturelab-pad-overlay")
-    overlay.scroll_into_view_if_needed()
-    box = overlay.bounding_box()
-    # Every other point: a pen sends fewer samples than the template has.
-    return [(box["x"] + x, box["y"] + y) for x, y in pad_xy[::2]]
-
-
 def _avatar_moves(page, shots_dir, name: str, *, gap_s: float = 0.3, tries: int = 10) -> float:
     """Photograph the avatar's canvas until it differs from the first shot.
 
@@ -114,7 +95,7 @@ def test_mouse_letter_reaches_the_kernel_on_the_browser_clock(workbench_page, sh
     page, probe, errors = workbench_page
     letter = "w"
     expected_gesture = probe.eval_json(f"wb.pipeline.library.gesture_for_letter({letter!r}).name")
-    path = _letter_path_css(page, probe, letter, size=0.7)
+    path = harness.letter_path_css(page, probe, letter, size=0.7)
     page_origin = page.evaluate("() => performance.timeOrigin")
     t_before = page.evaluate("() => performance.now()")
     state = _draw_and_wait(probe, lambda: harness.draw_with_mouse(page, path))
@@ -142,7 +123,7 @@ def test_pen_letter_carries_pressure_and_tilt(workbench_page, shots_dir):
     page, probe, errors = workbench_page
     letter = "b"
     expected_gesture = probe.eval_json(f"wb.pipeline.library.gesture_for_letter({letter!r}).name")
-    path = _letter_path_css(page, probe, letter, size=0.6)
+    path = harness.letter_path_css(page, probe, letter, size=0.6)
     pressures = list(np.linspace(0.35, 0.85, len(path)))
     cdp = page.context.new_cdp_session(page)
     state = _draw_and_wait(
@@ -215,7 +196,7 @@ def test_select_then_modulate_from_the_page(workbench_page, shots_dir):
         what="the dropdown to reach the kernel",
     )
     try:
-        path = _letter_path_css(page, probe, "w", size=0.5)
+        path = harness.letter_path_css(page, probe, "w", size=0.5)
         state = _draw_and_wait(probe, lambda: harness.draw_with_mouse(page, path))
         last = state["last"]
         # The w only modulates the selected nod: nothing is recognised.
